@@ -1,11 +1,11 @@
 """The compiled loop against the Python loop, run by run (issue 11): the inverse-dynamics
-law on the paper's scenario, the lift-foot scenario (a computed standing posture, load
-shares, the damping feedforward, a lift-off and a touch-down with its impact) and
-lift-foot with a 30 mm step, each without joint limits in the dynamics (``[contact]
-joint_limits = false``: not compiled yet; with them ``auto`` runs Python). Every logged
-array to 1e-10 (measured: 9e-13 at most, on the wrenches [N] of the paper's run with
-inverse dynamics), the same events, summary and metadata; ``step="auto"`` picks the
-compiled loop for all three."""
+law on the paper's scenario (it drives r_hip_pitch onto its limit at 0.686 s: a stop, and
+a release), the same with dx = 0.08 m (a joint held for 312 rows), the lift-foot scenario
+(a computed standing posture, load shares, the damping feedforward, a lift-off and a
+touch-down with its impact) and lift-foot with a 30 mm step, each with the dynamics' joint
+limits (the default), and the paper's without them. Every logged array to 1e-10
+(measured: 5e-12 at most, on the wrenches [N] of the run with dx = 0.08 m), the same
+events, summary and metadata; ``step="auto"`` picks the compiled loop for all."""
 
 from __future__ import annotations
 
@@ -18,15 +18,14 @@ from stance.scenario import load_scenario
 from stance.zmp import signed_margin
 
 TOL = 1e-10
-NO_LIMITS = {"joint_limits": False}
 CASES = {
-    "paper-inverse-dynamics": lambda: load_scenario().with_overrides(
-        law="inverse-dynamics", **NO_LIMITS
+    "paper-inverse-dynamics": lambda: load_scenario().with_overrides(law="inverse-dynamics"),
+    "paper-held-joint": lambda: load_scenario().with_overrides(law="inverse-dynamics", dx=0.08),
+    "paper-no-limits": lambda: load_scenario().with_overrides(
+        law="inverse-dynamics", joint_limits=False
     ),
-    "lift-foot": lambda: load_scenario("lift-foot").with_overrides(**NO_LIMITS),
-    "lift-step": lambda: load_scenario("lift-foot").with_overrides(
-        lift_step=(0.03, 0.0), **NO_LIMITS
-    ),
+    "lift-foot": lambda: load_scenario("lift-foot"),
+    "lift-step": lambda: load_scenario("lift-foot").with_overrides(lift_step=(0.03, 0.0)),
 }
 
 
@@ -64,7 +63,12 @@ def test_the_runs_are_not_trivial(pair):
     name, ref, out = pair
     log = out.log
     assert out.summary["completed"], out.summary["failure"]
-    assert np.ptp(log["com"][:, 1]) > 0.01  # the CoM moved over a foot
+    assert np.ptp(log["com"][:, :2], axis=0).max() > 0.01  # the CoM moved over a foot
+    if name in ("paper-inverse-dynamics", "paper-held-joint"):
+        stops = np.flatnonzero(np.abs(log["impulse"]).max(axis=(1, 2)) > 0)
+        assert len(stops) >= 1 and log["limit_active"][stops[0]].any()  # a joint stopped
+    if name == "paper-held-joint":
+        assert log["limit_active"].any(axis=1).sum() > 100  # and held (measured 312 rows)
     if name.startswith("lift"):
         assert set(log["phase"]) == {0, 1, 2}
         assert (log["contact_active"] == 0).any()  # a foot in the air

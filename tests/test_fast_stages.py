@@ -1,7 +1,8 @@
 """The compiled loop against the Python loop, stage by stage (issue 11), on the lift-foot
 scenario (inverse-dynamics law, load shares, damping feedforward, a swinging foot) and the
-paper's, both without joint limits in the dynamics (not compiled yet): the plan's references and load shares, the support polygon, the dynamics step and
-the touch-down impact on each contact set, the controller with a foot in the air, the laws'
+paper's: the plan's references and load shares, the support polygon, the dynamics step and
+the touch-down impact on each contact set, a joint stopping at its limit, held there and
+let go (the dynamics' joint limits), the controller with a foot in the air, the laws'
 torques and planned wrenches, and one log row. All at 1e-10 (the wrenches relative to
 their size), from states off the runs' paths (random perturbations)."""
 
@@ -232,6 +233,41 @@ def test_the_paper_law_on_one_foot(robot, rng):
         tau, u, _, W = cm.law(0.5, q, v)
         _close(tau, ref.tau, abs(ref.tau).max())
         assert np.isnan(W).all()  # the paper's law plans no wrenches
+
+
+# ----------------------------------------------------------------------- joint limits
+
+
+def test_a_joint_stops_is_held_and_lets_go_like_the_native_engine(robot):
+    """stance.joint_limits in both engines, step by step: a torque drives the left shoulder
+    (free in the air, both feet down) into its upper limit, where it stops (the inelastic
+    stop and its floor impulse), is held while pushed, and is let go when pulled back.
+    States, held flags and impulses equal at every step (1e-10)."""
+    s = load_scenario("paper").with_overrides(joint_limits=True)
+    setup, law, eng = _engine(s, robot)
+    native = NativeEngine.from_setup(setup)
+    contacts = setup.initial_contacts()
+    j = robot.joint_names.index("l_shoulder_pitch")
+    tau_hold, _ = dyn.static_torques(robot, setup.q0, contacts)
+    for e in (native, eng):
+        e.reset(setup.q0, np.zeros(robot.nv))
+        e.set_contacts(contacts)
+    held, stops = [], 0
+    for k in range(600):
+        tau = tau_hold.copy()
+        tau[6 + j] += 1.0 if k < 400 else -1.0
+        a, b = native.step(tau), eng.step(tau)
+        np.testing.assert_array_equal(b.limit_active, a.limit_active)
+        assert ("impulse_after" in b.info) == ("impulse_after" in a.info), k
+        if "impulse_after" in a.info:
+            stops += 1
+            _close(b.info["impulse_after"], a.info["impulse_after"], 1.0)
+        _close(b.wrenches, a.wrenches, abs(a.wrenches).max())
+        for x, y in zip(eng.state(), native.state(), strict=True):
+            _close(x, y, 1.0)
+        held.append(bool(a.limit_active[j]))
+    first = held.index(True)
+    assert stops == 1 and all(held[first:400]) and not any(held[420:])
 
 
 # ------------------------------------------------------------------------ one log row

@@ -1,8 +1,8 @@
 """The compiled engine (:mod:`stance.fast`): our engine (the constrained dynamics, feet
 welded by the contact schedule, touch-down impacts) in C++, and the whole closed loop fused
-in one call where it applies (:func:`stance.fast.run.unsupported`: our engine, torque
-actuation, the paper's law or inverse dynamics, any plan of eq. (5) profiles, any contact
-schedule).
+in one call where it applies (:func:`stance.fast.run.unsupported`: our engine with its
+joint limits, torque actuation, the paper's law or inverse dynamics, any plan of eq. (5)
+profiles, any contact schedule).
 
 It fills the same log as the step-by-step loop (every array of :mod:`stance.runlog`); the
 arrays it does not compute are those that its supported setups fix (recorded in
@@ -26,7 +26,6 @@ from stance.fast.run import failure, make_run_setup, unsupported
 
 # array -> (value it has in every setup the compiled loop supports, why)
 FIXED_ARRAYS = {
-    "limit_active": (0.0, "our engine does not hold joints at limits"),
     "servo_saturated": (0.0, "torque actuation: no servo"),
     "law_status": (0.0, "the paper's and the inverse-dynamics laws have no solver that can fail"),
     "law_active": (0.0, "the paper's and the inverse-dynamics laws have no inequalities"),
@@ -165,13 +164,17 @@ class CompiledEngine:
         limit = self.setup.scenario.max_contact_error
         if err > limit:
             halt = ("divergence", f"constraint error {err:.4g} exceeds max_contact_error {limit}")
-        n = self.setup.robot.n_joints
-        res = StepOutput(out["a"], W, ec, vc, np.zeros(n, dtype=bool), halt)
+        res = StepOutput(out["a"], W, ec, vc, out["limit_active"] > 0.5, halt)
+        if out["stopped"]:  # a joint stopped at a limit at the end of the step
+            J = np.zeros((k, 6))
+            for j, f in enumerate(cm.active):
+                J[feet.index(f)] = out["impulse_after"][6 * j : 6 * j + 6]
+            res.info["impulse_after"] = J
         self.q, self.v = out["q_next"], out["v_next"]
         return res
 
     def settings(self) -> dict[str, Any]:
-        return native.settings(self.setup.baumgarte, False)
+        return native.settings(self.setup.baumgarte, self.setup.scenario.joint_limits)
 
     def summary_items(self) -> dict[str, Any]:
         return {}

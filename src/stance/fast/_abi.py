@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 4  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 5  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -61,6 +61,7 @@ LOG_KEYS = (
     "tick_sigma",
     "tick_ext",
     "tick_limit",
+    "limit_active",
 )
 
 
@@ -140,6 +141,7 @@ class _Config(C.Structure):
         ("upper", P_DBL),
         ("limit_dt", C.c_double),
         ("other_q0", P_DBL),
+        ("joint_limits", C.c_int),
     ]
 
 
@@ -166,6 +168,9 @@ class _Dynamics(C.Structure):
         ("vc", P_DBL),
         ("kkt_rcond", C.c_double),
         ("rank_deficient", C.c_int),
+        ("limit_active", P_DBL),
+        ("impulse_after", P_DBL),
+        ("stopped", C.c_int),
     ]
 
 

@@ -187,16 +187,17 @@ class CompiledModel:
         m = 6 * len(self.active)
         out: dict[str, Any] = {"q_next": np.empty(self.nq), "v_next": np.empty(self.nv)}
         out |= {"a": np.empty(self.nv), "wrenches": np.empty((m // 6, 6))}
-        out |= {key: np.empty(m) for key in ("contact_acc", "uc", "ec", "vc")}
-        dyn = _Dynamics(
-            **{key: _pd(out[key]) for key in ("a", "wrenches", "contact_acc", "uc", "ec", "vc")}
-        )
+        out |= {key: np.empty(m) for key in ("contact_acc", "uc", "ec", "vc", "impulse_after")}
+        out["limit_active"] = np.empty(self.nv - 6)
+        keys = ("a", "wrenches", "contact_acc", "uc", "ec", "vc", "limit_active", "impulse_after")
+        dyn = _Dynamics(**{key: _pd(out[key]) for key in keys})
         qc, vc, tc = _d(q), _d(v), _d(tau)
         st = self._lib.sf_step(
             self._h, _pd(qc), _pd(vc), _pd(tc), _pd(out["q_next"]), _pd(out["v_next"]), C.byref(dyn)
         )
         out["kkt_rcond"] = dyn.kkt_rcond
         out["rank_deficient"] = bool(dyn.rank_deficient)
+        out["stopped"] = bool(dyn.stopped)
         return st, out
 
     def impact(self, q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -72,8 +72,8 @@ SHORT = Plan(rounds=3, duration=0.1, python_duration=0.02, agree_duration=0.05, 
 
 
 def bench_scenario() -> Scenario:
-    """The paper's scenario as the compiled loop runs it: without joint limits in the
-    dynamics (not compiled yet; the paper's law does not reach one in our engine)."""
+    """The paper's scenario as the benchmarks have timed it since issue 7: without joint
+    limits in the dynamics (the paper's law reaches none in our engine)."""
     return load_scenario().with_overrides(joint_limits=False)
 
 

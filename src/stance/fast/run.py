@@ -2,13 +2,13 @@
 arrays of :class:`~stance.fast.setup.RunSetup` (handed to the library once), and what the
 compiled loop covers (:func:`unsupported`).
 
-Compiled: our engine (feet welded by the contact schedule, touch-down impacts), torque
-actuation, the paper's law (eq. 12) and the inverse-dynamics law (with the plan's load
+Compiled: our engine (feet welded by the contact schedule, touch-down impacts, joints held
+at the robot file's limits as :mod:`stance.joint_limits` holds them), torque actuation, the paper's law (eq. 12) and the inverse-dynamics law (with the plan's load
 shares and the damping feedforward), any plan made of eq. (5) profiles (time-shifted, per
 axis) for the torso and for each foot, any contact schedule, legs of six joints.
-Not compiled: joint limits in the dynamics (``[contact] joint_limits``, stance.joint_limits),
-the QP law, a walk's world references (``Plan.references``), MuJoCo, servo actuation, a law whose controller respects joint limits, a load
-share other than the plan's.
+Not compiled: the QP law, a walk's world references (``Plan.references``), MuJoCo, servo
+actuation, a law whose controller respects joint limits, a load share other than the
+plan's.
 """
 
 from __future__ import annotations
@@ -33,8 +33,6 @@ def unsupported(setup) -> str | None:
         value = getattr(s, name)
         if value != valid:
             return f"{name} {value!r} is not compiled; valid: {valid!r} (use the Python path)"
-    if s.joint_limits:
-        return "joint limits in the dynamics are not compiled ([contact] joint_limits = false)"
     if any(s.push_impulse):
         return "a push on the torso ([push]) is not compiled"
     if setup.plan.references is not None:
@@ -165,6 +163,7 @@ def make_run_setup(setup, law, reference) -> RunSetup:
         upper=robot.upper,
         limit_dt=0.0 if limit_dt is None else float(limit_dt),
         other_q0=np.asarray(ctrl.other_q0, dtype=float),
+        joint_limits=int(s.joint_limits),
     )
 
 

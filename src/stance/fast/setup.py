@@ -85,6 +85,7 @@ class RunSetup:
     upper: np.ndarray  # (n,)
     limit_dt: float  # [s] the joint reference's limit step, 0: none
     other_q0: np.ndarray  # (n_other,) the arms' PD targets: their start angles [rad]
+    joint_limits: int = 0  # 1: the dynamics hold joints at lower/upper (stance.joint_limits)
 
     @property
     def initial_active(self) -> np.ndarray:

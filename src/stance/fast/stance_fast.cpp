@@ -169,20 +169,39 @@ int sf_step(void * h, const double * q, const double * v, const double * tau, do
   const int st = d.step(s.wq, s.wv, s.wt, s.dt, s.wqn, s.wvn, out != nullptr);
   if (st != sf::OK)
     return st;
-  Eigen::Map<Vec>(q_next, s.nq) = s.wqn;
-  Eigen::Map<Vec>(v_next, s.nv) = s.wvn;
+  const int m = d.m;
   if (out != nullptr)
   {
-    const int m = d.m;
     Eigen::Map<Vec>(out->a, s.nv) = d.a;
-    Eigen::Map<Vec>(out->wrenches, m) = d.F;
+    Eigen::Map<Vec>(out->wrenches, m) = d.F.head(m);
     Eigen::Map<Vec>(out->contact_acc, m) = d.Jc * d.a + d.drift;
     Eigen::Map<Vec>(out->uc, m) = d.uc;
     Eigen::Map<Vec>(out->ec, m) = d.ec;
     Eigen::Map<Vec>(out->vc, m) = d.vc;
     out->kkt_rcond = d.rcond;
     out->rank_deficient = d.deficient ? 1 : 0;
+    out->stopped = 0;
+    if (out->limit_active != nullptr)
+      for (int j = 0; j < s.n; ++j)
+        out->limit_active[j] = d.held[j] != 0 ? 1.0 : 0.0;
+    if (out->impulse_after != nullptr)
+      Eigen::Map<Vec>(out->impulse_after, m).setZero();
   }
+  if (d.stopping()) // a joint reached a limit: the inelastic stop (stance.joint_limits.stop)
+  {
+    Vec lam(m);
+    const int sst = d.stop(s.wqn, s.wvn, lam);
+    if (sst != sf::OK)
+      return sst;
+    if (out != nullptr)
+    {
+      out->stopped = 1;
+      if (out->impulse_after != nullptr)
+        Eigen::Map<Vec>(out->impulse_after, m) = lam;
+    }
+  }
+  Eigen::Map<Vec>(q_next, s.nq) = s.wqn;
+  Eigen::Map<Vec>(v_next, s.nv) = s.wvn;
   return sf::OK;
 }
 

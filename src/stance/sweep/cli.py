@@ -10,7 +10,7 @@ scenario.engine, qp.torso_height, lift.height, ...), an alias (dx, dy, dz, lower
 duration, dt, law, engine, actuation, robot), or a model perturbation:
 robot.<joint>.mass_scale, robot.<joint>.damping_scale, robot.<joint>.armature_scale,
 robot.friction_scale. A one-value --grid KEY=v is a fixed override (e.g. --grid
-contact.joint_limits=false, which the compiled step needs).
+contact.joint_limits=false).
 
 Each run is checked (stance check: reach, singularity, joint limits) or, with --simulate,
 simulated (--check: both). The runs go one after the other in this process, or with

@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 4
+#define SF_ABI_VERSION 5
 
 extern "C" {
 
@@ -76,6 +76,7 @@ struct SfConfig
   double limit_dt;            // [s] the joint reference keeps its legs inside the limits
                               // over one such step (<= 0: no limits), see _respect_limits
   const double * other_q0;    // (n_other,) the arms' PD targets: their start angles [rad]
+  int joint_limits;           // 1: the dynamics hold joints at lower/upper (stance.joint_limits)
 };
 
 struct SfLog // the rows of the RunLog the loop makes (the Recorder's post-pass adds the rest)
@@ -87,6 +88,7 @@ struct SfLog // the rows of the RunLog the loop makes (the Recorder's post-pass 
   double *phase, *contact_active, *impulse; // (N,), (N, k), (N, k, 6) the schedule's
   double *tick_sigma, *tick_ext; // (N, k) kinematic-reference tick at row k, NaN if none
   double *tick_limit;            // (N, n) 1 where the reference sits on a joint limit
+  double *limit_active;          // (N, n) 1 where the dynamics hold the joint at a limit
 };
 
 struct SfResult
@@ -107,6 +109,10 @@ struct SfDynamics // the active feet only, in contact order (m = 6 x their numbe
   double * vc;          // (m,)
   double kkt_rcond;     // Eigen's 1-norm reciprocal condition estimate of the Schur complement
   int rank_deficient;
+  double * limit_active;  // (n,) 1 where the joint was held at a limit during the step
+  double * impulse_after; // (m,) the floor's impulse of a joint stopping at a limit at the
+                          // end of the step (contact order), 0 when none
+  int stopped;            // 1 when a joint stopped at a limit at the end of the step
 };
 
 struct SfFoot

@@ -1,11 +1,16 @@
 // Constrained dynamics, eq. (1)-(4), on the feet on the floor, the semi-implicit step and
 // the touch-down impact: stance.dynamics.solve, stance.integrator.step and
-// stance.engines.native.impact, with the same conventions.
+// stance.engines.native.impact, with the same conventions; and the joint limits of
+// stance.joint_limits (a joint on a limit is held there by one more constraint row, and
+// released when the dynamics pull it back; a joint that reaches a limit stops there,
+// inelastically).
 //
-//   (H + dt D) a = tau - h + Jc^T F,   Jc a + Jcdot v = u_c = -(Kd v_c + Kp e_c)
+//   (H + dt D) a = tau - h + Jc^T F + S^T lambda,   Jc a + Jcdot v = u_c = -(Kd v_c + Kp e_c)
+//   S a = -kd v_j - kp (q_j - q_lim)   (the held joints' rows, S their selector)
 //
-// The active feet (`act`, in contact order) carry the constraint rows; the buffers are
-// resized when they change (at a phase switch), never per step.
+// The active feet (`act`, in contact order) carry the first m constraint rows, the held
+// joints (`hidx`) the last nh; the buffers are resized when either changes (a phase
+// switch, a joint reaching or leaving a limit), never per step.
 // H is factorised with Pinocchio's tree-sparse U D U^T instead of a dense LAPACK
 // Cholesky, the Schur complement Jc H^-1 Jc^T with a dense LLT: the same solution, a
 // different rounding (1e-16 relative).
@@ -30,6 +35,7 @@ namespace sf
     const Model & model;
     Data data;
     int k, nq, nv, m;         // feet, sizes; m = 6 x the active feet
+    int M;                    // constraint rows: m + the held joints
     std::vector<pin::FrameIndex> frame; // per foot
     std::vector<pin::SE3> target;       // per foot: where it is welded (while active)
     std::vector<int> act;               // the active feet, contact order
@@ -44,9 +50,17 @@ namespace sf
     Mat6x Jf;
     Eigen::LLT<Mat> llt_S;
     Mat S;
-    Vec w; // work, (m,)
+    Vec w; // work, (M,)
     double rcond;
     bool deficient;
+    // joint limits (stance.joint_limits): off unless `limits`
+    bool limits;
+    Vec lower, upper;         // (n,) [rad | m]
+    double lkp, lkd;          // the held rows' gains: the largest Baumgarte gains
+    std::vector<int> held;    // (n,) +1 held on its upper limit, -1 its lower, 0 free
+    std::vector<int> arriving; // (n,) joints stopped at a limit by the last step (same signs)
+    std::vector<int> hidx;    // the held joints, increasing: constraint rows m .. M - 1
+    Vec b;                    // (nv,) tau - h - D v of the last solve
 
     Dynamics(const Model & md, const SfConfig & c)
     : model(md)
@@ -56,6 +70,11 @@ namespace sf
     , nv(md.nv)
     , m(0)
     , damping(Eigen::Map<const Vec>(c.damping, md.nv))
+    , limits(c.joint_limits != 0)
+    , lower(Eigen::Map<const Vec>(c.lower, md.nv - 6))
+    , upper(Eigen::Map<const Vec>(c.upper, md.nv - 6))
+    , held(md.nv - 6, 0)
+    , arriving(md.nv - 6, 0)
     {
       for (int i = 0; i < k; ++i)
       {
@@ -64,6 +83,9 @@ namespace sf
       }
       kp6 = Eigen::Map<const Vec6>(c.bg_kp);
       kd6 = Eigen::Map<const Vec6>(c.bg_kd);
+      lkp = kp6.maxCoeff();
+      lkd = kd6.maxCoeff();
+      b = Vec::Zero(nv);
       Hb = Mat::Zero(6, nv);
       a = h = zero = Dd = Dinv = DUt = Vec::Zero(nv);
       Ur = MatR::Identity(nv, nv);
@@ -94,10 +116,40 @@ namespace sf
         kd[i] = kd6[i % 6];
       }
       Jc = Mat::Zero(m, nv);
-      Y = DiZ = MatR::Zero(nv, 1 + m);
-      S = Mat::Zero(m, m);
-      drift = ec = vc = uc = r = F = w = Vec::Zero(m);
-      llt_S = Eigen::LLT<Mat>(m);
+      drift = ec = vc = uc = Vec::Zero(m);
+      resize_rows();
+    }
+
+    // The constraint rows' buffers for the active feet and the held joints.
+    void resize_rows()
+    {
+      hidx.clear();
+      for (int j = 0; j < nv - 6; ++j)
+        if (held[j] != 0)
+          hidx.push_back(j);
+      M = m + (int)hidx.size();
+      Y = DiZ = MatR::Zero(nv, 1 + M);
+      S = Mat::Zero(M, M);
+      r = F = w = Vec::Zero(M);
+      llt_S = Eigen::LLT<Mat>(M);
+    }
+
+    // No joint on a limit (the start of a run).
+    void free_joints()
+    {
+      std::fill(held.begin(), held.end(), 0);
+      std::fill(arriving.begin(), arriving.end(), 0);
+      resize_rows();
+    }
+
+    // The held joints' columns of the constraint matrix's transpose in Y (unit columns at
+    // their v index), after the m contact columns.
+    void held_columns()
+    {
+      const int nh = (int)hidx.size();
+      Y.rightCols(nh).setZero();
+      for (int r = 0; r < nh; ++r)
+        Y(6 + hidx[r], 1 + m + r) = 1.0;
     }
 
     // contact_terms: Jc, Jcdot v (spatial acceleration at a = 0), v_c, e_c; world axes.
@@ -248,33 +300,59 @@ namespace sf
       if (!terms_ready)
         terms(q, v);
       uc = -(kd.cwiseProduct(vc) + kp.cwiseProduct(ec));
-      Y.col(0) = tau - (h + damping.cwiseProduct(v));
+      b = tau - (h + damping.cwiseProduct(v));
       Hb.leftCols<6>() = data.M.topLeftCorner<6, 6>().selfadjointView<Eigen::Upper>();
       Hb.rightCols(nv - 6) = data.M.topRightCorner(6, nv - 6); // base rows of H, no dt D
       if (dt_implicit > 0.0)
         data.M.diagonal() += dt_implicit * damping;
       if (!factorise(data.M))
         return H_NOT_PD;
-      Y.rightCols(m) = Jc.transpose();
-      Uiv(Y);
-      DiZ = Dinv.asDiagonal() * Y;
-      S.noalias() = Y.rightCols(m).transpose() * DiZ.rightCols(m);
-      r = uc - drift;
-      r.noalias() -= Y.rightCols(m).transpose().lazyProduct(DiZ.col(0));
-      llt_S.compute(S);
-      rcond = llt_S.info() == Eigen::Success ? rcond_of_S(estimate_rcond) : 0.0;
-      deficient = !(rcond > kSingularRcond);
-      if (!deficient)
-        F = llt_S.solve(r);
-      else
+      for (;;) // stance.joint_limits.solve_held: release the most pulling limit, solve again
       {
-        rcond = 0.0; // lstsq, minimum-norm F (numpy's cut-off: eps max(m, n) s_max)
-        F = S.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(r);
+        const int nh = (int)hidx.size();
+        Y.col(0) = b;
+        Y.middleCols(1, m) = Jc.transpose();
+        held_columns();
+        Uiv(Y);
+        DiZ = Dinv.asDiagonal() * Y;
+        S.noalias() = Y.rightCols(M).transpose() * DiZ.rightCols(M);
+        r.head(m) = uc - drift;
+        for (int i = 0; i < nh; ++i)
+        {
+          const int j = hidx[i];
+          const double lim = held[j] > 0 ? upper[j] : lower[j];
+          r[m + i] = -lkd * v[6 + j] - lkp * (q[7 + j] - lim);
+        }
+        r.noalias() -= Y.rightCols(M).transpose().lazyProduct(DiZ.col(0));
+        llt_S.compute(S);
+        rcond = llt_S.info() == Eigen::Success ? rcond_of_S(estimate_rcond) : 0.0;
+        deficient = !(rcond > kSingularRcond);
+        if (!deficient)
+          F = llt_S.solve(r);
+        else
+        {
+          rcond = 0.0; // lstsq, minimum-norm F (numpy's cut-off: eps max(m, n) s_max)
+          F = S.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(r);
+        }
+        a = DiZ.col(0);
+        a.noalias() += DiZ.rightCols(M).lazyProduct(F);
+        Utiv(a);
+        int release = -1; // max over (pull, joint) as Python's max of tuples
+        double most = 0.0;
+        for (int i = 0; i < nh; ++i)
+        {
+          const double pull = held[hidx[i]] * F[m + i];
+          if (pull > 0.0 && (release < 0 || pull >= most))
+          {
+            release = hidx[i];
+            most = pull;
+          }
+        }
+        if (release < 0)
+          return OK;
+        held[release] = 0;
+        resize_rows();
       }
-      a = DiZ.col(0);
-      a.noalias() += DiZ.rightCols(m).lazyProduct(F);
-      Utiv(a);
-      return OK;
     }
 
     // The reciprocal 1-norm condition of S = L L^T: Eigen's estimate (the Hager-Higham
@@ -312,7 +390,9 @@ namespace sf
       return llt_S.rcond();
     }
 
-    // stance.integrator.step, "semi-implicit": v+ = v + dt a, q+ = q (+) dt v+.
+    // stance.integrator.step, "semi-implicit": v+ = v + dt a, q+ = q (+) dt v+; with
+    // limits, a free joint that would pass one is set on it and marked `arriving` (stop()
+    // then makes the stop inelastic, after the row of this step is logged).
     int step(const Vec & q, const Vec & v, const Vec & tau, double dt, Vec & q_next, Vec & v_next,
              bool estimate_rcond = true, bool terms_ready = false)
     {
@@ -321,6 +401,66 @@ namespace sf
         return st;
       v_next = v + dt * a;
       pin::integrate(model, q, dt * v_next, q_next);
+      if (limits)
+        for (int j = 0; j < nv - 6; ++j)
+        {
+          const double x = q_next[7 + j];
+          if (held[j] != 0)
+            continue;
+          if (x > upper[j] + kHoldTol)
+            arriving[j] = 1;
+          else if (x < lower[j] - kHoldTol)
+            arriving[j] = -1;
+          else
+            continue;
+          q_next[7 + j] = arriving[j] > 0 ? upper[j] : lower[j];
+        }
+      return OK;
+    }
+
+    bool stopping() const
+    {
+      for (int x : arriving)
+        if (x != 0)
+          return true;
+      return false;
+    }
+
+    // stance.joint_limits.stop at (q, v) = the state after a step with arrivals: they are
+    // held from now on, and v is projected onto {Jc v = 0, v_j = 0 (held)} in the metric of
+    // H; the contacts' impulses (m,) [N s], contact order. Leaves data at (q, v).
+    int stop(const Vec & q, Vec & v, Vec & impulse)
+    {
+      for (int j = 0; j < nv - 6; ++j)
+        if (arriving[j] != 0)
+        {
+          held[j] = arriving[j];
+          arriving[j] = 0;
+        }
+      resize_rows();
+      terms(q, v);
+      if (!factorise(data.M)) // H alone: an impulse sees no damping
+        return H_NOT_PD;
+      Y.col(0).setZero();
+      Y.middleCols(1, m) = Jc.transpose();
+      held_columns();
+      Uiv(Y);
+      DiZ = Dinv.asDiagonal() * Y;
+      S.noalias() = Y.rightCols(M).transpose() * DiZ.rightCols(M);
+      Vec rhs(M);
+      rhs.head(m) = -vc;
+      for (int i = 0; i < (int)hidx.size(); ++i)
+        rhs[m + i] = -v[6 + hidx[i]];
+      llt_S.compute(S);
+      Vec lam = llt_S.info() == Eigen::Success
+                  ? Vec(llt_S.solve(rhs))
+                  : Vec(S.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(rhs));
+      if (!lam.allFinite())
+        return NONFINITE_ACC;
+      Vec dv = DiZ.rightCols(M) * lam;
+      Utiv(dv);
+      v += dv;
+      impulse = lam.head(m);
       return OK;
     }
 
@@ -332,15 +472,15 @@ namespace sf
       terms(q, v);
       if (!factorise(data.M)) // H alone: an impulse sees no damping
         return H_NOT_PD;
-      Y.rightCols(m) = Jc.transpose();
+      Y.middleCols(1, m) = Jc.transpose();
       Uiv(Y);
       DiZ = Dinv.asDiagonal() * Y;
-      S.noalias() = Y.rightCols(m).transpose() * DiZ.rightCols(m);
-      llt_S.compute(S);
-      if (llt_S.info() != Eigen::Success)
+      const Mat Sc = Y.middleCols(1, m).transpose() * DiZ.middleCols(1, m);
+      Eigen::LLT<Mat> llt(Sc);
+      if (llt.info() != Eigen::Success)
         return NONFINITE_ACC;
-      impulse = llt_S.solve(-vc);
-      Vec dv = DiZ.rightCols(m) * impulse;
+      impulse = llt.solve(-vc);
+      Vec dv = DiZ.middleCols(1, m) * impulse;
       Utiv(dv);
       v_plus = v + dv;
       return OK;

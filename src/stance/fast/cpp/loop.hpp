@@ -123,6 +123,7 @@ namespace sf
     void start(const Vec & q0)
     {
       dyn.target = target0;
+      dyn.free_joints();
       set_active(phase_active[initial_phase]);
       polygon_at(q0);
       corners_ref = corners0;
@@ -245,6 +246,8 @@ namespace sf
         L.sole_slip[ik] = slip;
       }
       Eigen::Map<Vec>(L.joint_ref + row * n, n) = qk.tail(n);
+      for (int j = 0; j < n; ++j) // held during this step (a joint arriving is held from the next)
+        L.limit_active[row * n + j] = dyn.held[j] != 0 ? 1.0 : 0.0;
       std::fill(L.tick_limit + row * n, L.tick_limit + (row + 1) * n, 0.0);
     }
 
@@ -333,6 +336,20 @@ namespace sf
         }
         if (s == n_steps)
           break;
+        if (dyn.stopping()) // a joint reached a limit: the inelastic stop, logged at row s + 1
+        {
+          Vec lam(dyn.m);
+          const int sst = dyn.stop(q_next, v_next, lam);
+          if (sst != OK)
+          {
+            res.status = sst;
+            return;
+          }
+          impulse.setZero();
+          for (int j = 0; j < (int)dyn.act.size(); ++j)
+            impulse.segment<6>(6 * dyn.act[j]) = lam.segment<6>(6 * j);
+          impulse_row = s + 1;
+        }
         q.swap(q_next);
         v.swap(v_next);
         if (s % every == 0) // the joint reference, at the controller rate

@@ -71,6 +71,7 @@ namespace sf
 
   const double kPitchTol = 1e-6;       // stance.kinematics.PITCH_SINGULAR_TOL [rad]
   const double kSingularRcond = 1e-14; // stance.dynamics.SINGULAR_RCOND
+  const double kHoldTol = 1e-9;        // stance.joint_limits.HOLD_TOL [rad | m]
   const double kMinNormalForce = 1e-9; // stance.zmp.MIN_NORMAL_FORCE [N]
   const double kNaN = std::numeric_limits<double>::quiet_NaN();
   const pin::ReferenceFrame LWA = pin::LOCAL_WORLD_ALIGNED;
