@@ -128,3 +128,39 @@ def test_perturbations_work_on_a_urdf_robot():
     assert p.total_mass == pytest.approx(urdf.total_mass + urdf.model.inertias[jid].mass)
     iv = urdf.model.joints[jid].idx_v
     assert p.damping[iv - 6] == pytest.approx(0.5 * urdf.damping[iv - 6])
+
+
+def test_the_mujoco_model_takes_the_same_perturbation(robot, rng):
+    """stance.engines.mujoco.perturb_model on the exported MJCF: MuJoCo's forward dynamics
+    (gravity, the joints' damping, random torques) equals Pinocchio's ABA on the perturbed
+    model at random states (an independent route: MuJoCo's own body tables)."""
+    import mujoco
+    import pinocchio as pin
+
+    from stance.engines.mujoco import perturb_model, to_mj_forces
+    from stance.model.export import a_from_mj_qacc, mj_qpos_from_q, mj_qvel_from_v, to_mjcf
+
+    scales = {(KNEE, "mass_scale"): 2.5, ("root", "mass_scale"): 0.7}
+    scales |= {("l_hip_pitch", "damping_scale"): 4.0, ("r_ankle_roll", "armature_scale"): 3.0}
+    p = perturbed(robot, scales)
+    m = mujoco.MjModel.from_xml_string(to_mjcf(robot.description))
+    total = m.body_mass.sum()
+    perturb_model(m, p.perturbations)
+    assert m.body_mass.sum() == pytest.approx(p.total_mass, rel=1e-12)
+    assert abs(m.body_mass.sum() - total) > 0.03  # it did change MuJoCo's model (37 g)
+    d, desc = mujoco.MjData(m), robot.description
+    rel = []
+    for _ in range(4):
+        quat = rng.standard_normal(4)
+        q = np.concatenate([rng.uniform(-0.5, 0.5, 3), quat / np.linalg.norm(quat)])
+        q = np.concatenate([q, rng.uniform(robot.lower, robot.upper)])
+        v = rng.standard_normal(robot.nv)
+        tau = np.concatenate([np.zeros(6), rng.standard_normal(robot.n_joints)])
+        d.qpos[:], d.qvel[:] = mj_qpos_from_q(desc, q), mj_qvel_from_v(desc, q, v)
+        d.qfrc_applied[:] = to_mj_forces(desc, tau)
+        mujoco.mj_forward(m, d)
+        a_mj = a_from_mj_qacc(desc, q, v, d.qacc)
+        damping = np.concatenate([np.zeros(6), p.damping])
+        a_pin = pin.aba(p.model, p.data, q, v, tau - damping * v)
+        rel.append(np.abs(a_mj - a_pin).max() / np.abs(a_pin).max())
+    assert max(rel) < 1e-8, rel

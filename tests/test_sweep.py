@@ -90,11 +90,20 @@ def test_bad_axes_are_refused_in_one_line(spec, needles, tmp_path, capsys, monke
     assert list(tmp_path.iterdir()) == []  # nothing written
 
 
-def test_perturbing_the_mujoco_model_is_refused(capsys, tmp_path, monkeypatch):
+def test_a_mujoco_sweep_perturbs_the_mujoco_model(tmp_path, monkeypatch):
+    """robot.<joint>.* reaches MuJoCo's model too (stance.engines.mujoco.perturb_model): a
+    heavier knee changes the MuJoCo run; the nominal scale is the plain run."""
+    import pandas as pd
+
     monkeypatch.chdir(tmp_path)
-    argv = ["sweep", "--simulate", "--engine", "mujoco", "--grid", "robot.r_knee.mass_scale=1.1"]
-    assert main(argv) == 2
-    assert "valid: engine stance" in capsys.readouterr().err
+    argv = ["sweep", "--simulate", "--grid", "engine=mujoco", "--grid", "duration=0.02"]
+    argv += ["--grid", "t_f=0.02", "--grid", "robot.r_knee.mass_scale=1.0,3.0", "--quiet"]
+    assert main([*argv, "--out", "out"]) == 0
+    rows = pd.read_parquet("out/sweep.parquet").sort_values("robot.r_knee.mass_scale")
+    assert list(rows["status"]) == ["ok", "ok"]
+    nominal, heavy = (rows.iloc[i] for i in (0, 1))
+    assert heavy["vertical_force_max_n"] > nominal["vertical_force_max_n"] + 0.5  # MuJoCo's floor
+    assert heavy["torso_final_error_m.2"] != nominal["torso_final_error_m.2"]
 
 
 def test_walk_selects_the_walk_scenario_once_it_exists(capsys, tmp_path, monkeypatch):

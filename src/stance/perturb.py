@@ -13,6 +13,10 @@ to any robot source (a GRyMA robot file, a URDF) alike:
 
 The friction coefficient of the floor is a scenario value (``[mujoco] friction``), not the
 model's; :mod:`stance.sweep.runner` scales it for the simulated world only.
+
+The copy records its scales (``RobotModel.perturbations``): the MuJoCo engine, which builds
+its model from the robot file, applies the same ones to its bodies and joints
+(:func:`stance.engines.mujoco.build_scene`).
 """
 
 from __future__ import annotations
@@ -87,4 +91,5 @@ def perturbed(robot: RobotModel, scales: Mapping[tuple[str, str], float]) -> Rob
             out.armature[iv - 6] *= scale
             model.armature[iv] *= scale
     out.data = model.createData()
+    out.perturbations = {**robot.perturbations, **dict(scales)}
     return out

@@ -93,10 +93,15 @@ class MujocoScene:
 
 
 def build_scene(
-    desc: RobotInfo, s: Scenario, q0_paper: np.ndarray, frictionloss: float = 0.0
+    desc: RobotInfo,
+    s: Scenario,
+    q0_paper: np.ndarray,
+    frictionloss: float = 0.0,
+    perturbations: dict[tuple[str, str], float] | None = None,
 ) -> MujocoScene:
     """The exported MJCF scene (robot at ``q0_paper`` (6 + n,) on the floor) with the
-    scenario's contact and solver settings; ``frictionloss`` [N m] on every joint."""
+    scenario's contact and solver settings; ``frictionloss`` [N m] on every joint;
+    ``perturbations`` (:mod:`stance.perturb`'s scales) applied to the bodies and joints."""
     xml = to_mjcf(
         desc, scene=True, floor_z=s.floor_z, q0_paper=q0_paper, timestep=s.dt / s.mj_substeps
     )
@@ -116,7 +121,27 @@ def build_scene(
     # (MuJoCo's own 0.02 s lets a joint run 17 mrad past its limit at the paper's speeds;
     # our engine stops it dead)
     m.jnt_solref[1:] = s.mj_limit_solref
+    perturb_model(m, perturbations or {})
     return MujocoScene(m, floor, soles)
+
+
+def perturb_model(m: mujoco.MjModel, perturbations: dict[tuple[str, str], float]) -> None:
+    """stance.perturb.perturbed on MuJoCo's model, in place: per (joint, quantity), the mass
+    and the principal inertias about the centre of mass of the body the joint moves (its
+    centre of mass and axes kept), or a 1-DoF joint's damping or armature, times the scale.
+    The exported MJCF has one body per joint, so this is the same body as Pinocchio's."""
+    for (joint, quantity), scale in perturbations.items():
+        jid = m.joint(joint).id
+        if quantity == "mass_scale":
+            b = int(m.jnt_bodyid[jid])
+            m.body_mass[b] *= scale
+            m.body_inertia[b] *= scale
+        elif quantity == "damping_scale":
+            m.dof_damping[m.jnt_dofadr[jid]] *= scale
+        elif quantity == "armature_scale":
+            m.dof_armature[m.jnt_dofadr[jid]] *= scale
+        else:
+            raise ValueError(f"unknown perturbation {quantity!r}")
 
 
 def settings(s: Scenario, scene: MujocoScene) -> dict[str, Any]:
@@ -226,7 +251,9 @@ class MujocoEngine:
     def __init__(self, robot: RobotModel, s: Scenario, q0_paper: np.ndarray, frictionloss=0.0):
         self.robot, self.s, self.desc = robot, s, robot.description
         self.dt = s.dt
-        self.scene = build_scene(self.desc, s, q0_paper, frictionloss=frictionloss)
+        self.scene = build_scene(
+            self.desc, s, q0_paper, frictionloss=frictionloss, perturbations=robot.perturbations
+        )
         self.model = self.scene.model
         self.data = mujoco.MjData(self.model)
         mujoco.mj_resetDataKeyframe(self.model, self.data, self.model.key("initial").id)

@@ -72,6 +72,8 @@ class RobotModel:
         if self.model.nq != 7 + len(description.joints) or self.model.nv != self.model.nq - 1:
             raise ValueError(f"robot {description.name!r}: one coordinate per joint expected")
         self.data = self.model.createData()
+        # (joint, quantity) -> scale applied to this model (stance.perturb), {} when nominal
+        self.perturbations: dict[tuple[str, str], float] = {}
         self.joint_names: list[str] = description.joint_names
         self.n_joints = len(self.joint_names)
         self.nq = self.model.nq

@@ -258,11 +258,6 @@ def prepare(
             if d.check:
                 check_samples(designed, SAMPLE_STEP, max_steps)
             if scales:
-                if designed.engine == "mujoco":
-                    raise ScenarioError(
-                        "robot.<joint>.* perturbs the model our engine simulates; the MuJoCo "
-                        "engine builds its own from the robot file (valid: engine stance)"
-                    )
                 if designed.robot not in robots:
                     robots[designed.robot] = RobotModel.load(designed.robot)
                 for (joint, quantity), scale in scales.items():
