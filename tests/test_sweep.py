@@ -359,3 +359,22 @@ def test_a_sweep_killed_by_sigkill_keeps_its_parts_and_resumes(tmp_path):
     done = read_results(out)
     assert done["run"].tolist() == list(range(12)) and (done["status"] == "ok").all()
     pd.testing.assert_frame_equal(done.iloc[: len(kept)][kept.columns], kept.iloc[: len(kept)])
+
+
+def test_a_walk_lasts_the_walk_its_keys_make():
+    """As `stance walk`: fewer steps or a longer step time give the walk's own duration
+    (the start's double support, the steps, the end's), unless a duration is given."""
+    from stance.scenario import load_scenario
+    from stance.sweep.keys import apply
+    from stance.walk.plan import gait_of
+    from stance.walk_cli import walk_duration
+
+    base = load_scenario("walk")
+    steps, step_time = resolve_key("walk.steps", "--grid"), resolve_key("walk.step_time", "-g")
+    designed, _, _ = apply(base, {steps: 4, step_time: 0.6})
+    g = gait_of(designed)
+    assert designed.duration == pytest.approx(1.2 + 3 * 0.6 + 0.6 * 0.8 + 1.0)  # by hand
+    assert designed.duration == pytest.approx(walk_duration(g))
+    fixed, _, _ = apply(base, {steps: 4, resolve_key("duration", "--grid"): 2.0})
+    assert fixed.duration == 2.0
+    assert apply(load_scenario("paper"), {resolve_key("dx", "--grid"): 0.02})[0].duration == 1.0

@@ -30,7 +30,7 @@ WALK_LAWS = ("qp", "inverse-dynamics")  # the laws that follow a walk's referenc
 
 def walk_duration(g: Gait) -> float:
     """[s] the start's double support, every step, the end's double support."""
-    return g.start_time + (g.steps - 1) * g.step_time + g.single + g.end_time
+    return g.duration
 
 
 def _strides(text: str) -> tuple[float, ...]:

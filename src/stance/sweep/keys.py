@@ -142,6 +142,11 @@ def typed(key: Key, value: Any, flag: str) -> Any:
     raise ScenarioError(f"{flag} {key.name}: got {value!r}; valid: a {kind} value")
 
 
+# the walk's keys that change how long it lasts (a walk's duration follows them)
+WALK_TIMING = {"walk_steps", "walk_step_time", "walk_dsp_ratio", "walk_start_time"}
+WALK_TIMING |= {"walk_end_time"}
+
+
 def apply(base: Scenario, params: dict[Key, Any]) -> tuple[Scenario, Scenario, dict]:
     """(the scenario as designed, the simulated world's scenario, perturbation scales) of
     one run: scenario keys replaced in both (validated again); ``robot.friction_scale``
@@ -150,7 +155,8 @@ def apply(base: Scenario, params: dict[Key, Any]) -> tuple[Scenario, Scenario, d
 
     As ``stance simulate --tf/--dt``: a ``t_f`` beyond the duration extends it, and a ``dt``
     that the control period is no multiple of makes it the control period, unless the
-    duration or the control period is itself given."""
+    duration or the control period is itself given; as ``stance walk``, a walk whose steps
+    or timing change lasts the new walk unless the duration is given."""
     over: dict[str, Any] = {}
     scales: dict[tuple[str, str], float] = {}
     friction = 1.0
@@ -178,6 +184,10 @@ def apply(base: Scenario, params: dict[Key, Any]) -> tuple[Scenario, Scenario, d
         if ratio < 1 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
             over["control_dt"] = over["dt"]
     designed = base.with_overrides(**over) if over else base
+    if designed.motion == "walk" and "duration" not in over and WALK_TIMING & over.keys():
+        from stance.walk.plan import gait_of  # as `stance walk`: the run lasts the walk
+
+        designed = designed.with_overrides(duration=gait_of(designed).duration)
     if not 0.0 < friction <= 100.0:
         raise ScenarioError(f"{FRICTION_SCALE}: got {friction!r}; valid: a number in (0, 100]")
     world = designed.with_overrides(mj_friction=designed.mj_friction * friction)

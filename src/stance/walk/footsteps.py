@@ -77,6 +77,11 @@ class Gait:
     def double(self) -> float:
         return self.dsp_ratio * self.step_time
 
+    @property
+    def duration(self) -> float:
+        """[s] the whole walk: the start's double support, every step, the end's."""
+        return self.start_time + (self.steps - 1) * self.step_time + self.single + self.end_time
+
 
 def rotation(yaw: float) -> np.ndarray:
     c, s = np.cos(yaw), np.sin(yaw)
