@@ -127,6 +127,8 @@ class Scenario:
     walk_clearance: float = 0.005  # [m] between the soles, in the floor's plane
     walk_zmp_margin: float = 0.01  # [m] the planned ZMP stays this far inside the support
     walk_preview: float = 1.6  # [s] the preview horizon of the LIPM's preview control
+    walk_leg_length: float = 0.0  # [m] the leg [walk] is written for (0: this robot's), see
+    # stance.walk.scale: another robot walks it scaled by Froude similarity
     # a push on the torso ([push]): impulse [N s] (world x, y, z) over duration from time
     push_time: float = 0.0  # [s]
     push_duration: float = 0.05  # [s]

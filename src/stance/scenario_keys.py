@@ -95,6 +95,7 @@ TABLES: dict[str, dict[str, str]] = {
         "clearance": "walk_clearance",
         "zmp_margin": "walk_zmp_margin",
         "preview": "walk_preview",
+        "leg_length": "walk_leg_length",
     },
     "push": {"time": "push_time", "duration": "push_duration", "impulse": "push_impulse"},
     "qp": {
@@ -154,6 +155,7 @@ RANGES: dict[str, tuple[float, float, bool, str]] = {
     "walk_clearance": (0.0, 0.1, True, "m"),
     "walk_zmp_margin": (0.0, 0.1, True, "m"),
     "walk_preview": (0.1, 10.0, True, "s"),
+    "walk_leg_length": (0.0, 10.0, True, "m"),
     "push_time": (0.0, 3600.0, True, "s"),
     "push_duration": (0.0, 10.0, False, "s"),
     "qp_torso_horizontal": (0.0, 1e6, True, ""),

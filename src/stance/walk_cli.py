@@ -73,6 +73,7 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
         "walk_step_time": args.step_time,
         "walk_dsp_ratio": args.dsp_ratio,
         "walk_swing_height": args.swing_height,
+        "walk_leg_length": args.leg_length,
         "law": args.law,
         "engine": args.engine,
         "actuation": args.actuation,
@@ -97,6 +98,13 @@ def print_walk(summary: dict[str, Any]) -> None:
     done, planned = summary.get("steps_completed"), summary.get("steps_planned")
     fell = summary.get("fell")
     plan = summary.get("plan", {})
+    if plan.get("gait_scaling"):
+        g = plan["gait_scaling"]
+        print(
+            f"  note: the walk is written for a {g['written_for_leg_m']:.3f} m leg, scaled to "
+            f"this robot's {g['leg_length_m']:.3f} m (lengths x {g['length_scale']:.2f}, times "
+            f"x {g['time_scale']:.2f}; stance.walk.scale)"
+        )
     if plan.get("strides_clipped"):
         print(
             f"  note: strides clipped to {plan['stride_limit_m'] * 1e3:.1f} mm (the legs' reach "
@@ -165,7 +173,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="walk: footsteps, LIPM preview control, the QP law (default: the walk scenario)",
         description="Plan a walk (footsteps, the CoM by LIPM preview control, swing feet), "
         "simulate it under the QP law and write summary.json, log.npz, joint_trajectory.csv "
-        "and figures into --out.",
+        "and figures into --out. Lengths and times are for the scenario's walk.leg_length "
+        "(the shipped walk: the Bioloid's 0.187 m leg): a robot with another leg walks them "
+        "scaled by Froude similarity (stance.walk.scale); --leg-length 0 takes them as given.",
     )
     p.add_argument(
         "scenario", nargs="?", default=None, help="walk scenario (TOML or a shipped name)"
@@ -204,6 +214,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--swing-height", type=finite_float, default=None, help="swing foot clearance [m]"
+    )
+    p.add_argument(
+        "--leg-length",
+        type=finite_float,
+        default=None,
+        metavar="L",
+        help="the leg [m] the gait is written for (0: this robot's, no scaling)",
     )
     p.add_argument("--law", choices=WALK_LAWS, default=None, help="torque law (default: qp)")
     p.add_argument("--engine", choices=ENGINES, default=None, help="physics (default: scenario's)")

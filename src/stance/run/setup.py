@@ -35,6 +35,7 @@ from stance.run.plan import Plan
 from stance.scenario import Scenario, q0_array
 from stance.setup_checks import check_feet, check_initial_posture
 from stance.walk import plan as walk_plan
+from stance.walk.scale import scaled_walk
 
 PLANS = {"weight-shift": weight_shift.plan, "lift-foot": lift_foot.plan, "walk": walk_plan.plan}
 PROJECTION_TOL = 1e-12  # [m | rad] residual of the projection onto the contact manifold
@@ -162,11 +163,14 @@ def make_setup(s: Scenario, robot: RobotModel | None = None) -> Setup:
         robot = servo.servo_robot(robot)
     if robot.description.friction is not None:
         s = replace(s, mj_friction=robot.description.friction)
+    s, scaling = scaled_walk(s, robot)  # a walk written for another leg (stance.walk.scale)
     s, q0, posture = initial_posture(s, robot)
     if s.toward:
         s = weight_shift.toward(robot, q0, s)
     feet = tuple(robot.feet)
     plan = PLANS[s.motion](robot, q0, s)
+    if scaling:
+        plan.notes["gait_scaling"] = scaling
     projection: dict[str, Any] = {"applied": False}
     if s.project_initial:
         q0, info = project_to_floor(robot, q0, plan.schedule.active(0.0, s.dt), s.floor_z)

@@ -143,11 +143,16 @@ def plan(robot: RobotModel, q0: np.ndarray, s: Scenario) -> Plan:
     shares = {f: tuple(sorted(set(p), key=lambda x: x[0])) for f, p in load.items()}
     margin, when = planned_zmp_margin(refs, phases, size)
     if margin < s.walk_zmp_margin:
+        where = (
+            f"leaves the support polygon by {-margin * 1e3:.1f} mm"
+            if margin < 0
+            else f"comes {margin * 1e3:.1f} mm inside the support polygon"
+        )
         raise ScenarioError(
-            f"{s.source}: walk: the planned ZMP (LIPM preview) comes {margin * 1e3:.1f} mm "
-            f"inside the support polygon at t = {when:.3f} s, less than walk.zmp_margin = "
-            f"{s.walk_zmp_margin * 1e3:.1f} mm; valid: a longer step_time or dsp_ratio, "
-            "shorter strides, or a smaller zmp_margin"
+            f"{s.source}: walk: the planned ZMP (LIPM preview) {where} at t = {when:.3f} s, "
+            f"less than walk.zmp_margin = {s.walk_zmp_margin * 1e3:.1f} mm inside; valid: a "
+            "longer step_time, start_time or dsp_ratio, shorter strides, or a smaller "
+            "zmp_margin"
         )
     notes = {
         "steps": [
