@@ -245,7 +245,7 @@ def test_rpy_singularity_raises_the_same_kinematics_error(robot, paper, compiled
 
 @pytest.mark.parametrize(
     "override",
-    [{"engine": "mujoco"}, {"actuation": "servo"}, {"law": "qp"}, {"joint_limits": True}],
+    [{"engine": "mujoco"}, {"actuation": "servo"}, {"joint_limits": True}],
 )
 def test_what_is_not_compiled_says_so(robot, paper, override):
     with pytest.raises(UnsupportedError, match="not compiled"):

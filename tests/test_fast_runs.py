@@ -1,11 +1,14 @@
-"""The compiled loop against the Python loop, run by run (issue 11): the inverse-dynamics
-law on the paper's scenario, the lift-foot scenario (a computed standing posture, load
-shares, the damping feedforward, a lift-off and a touch-down with its impact) and
-lift-foot with a 30 mm step, each without joint limits in the dynamics (``[contact]
+"""The compiled loop against the Python loop, run by run (issues 11 and 12): the
+inverse-dynamics law on the paper's scenario, the lift-foot scenario (a computed standing
+posture, load shares, the damping feedforward, a lift-off and a touch-down with its impact)
+and lift-foot with a 30 mm step; the QP law (``--law qp``, its joint reference its own plan)
+on the paper's scenario and on a quicker lift-foot (touch-down at 1.2 s, the controller at
+500 Hz: the zero-order hold too), each without joint limits in the dynamics (``[contact]
 joint_limits = false``: not compiled yet; with them ``auto`` runs Python). Every logged
 array to 1e-10 (measured: 9e-13 at most, on the wrenches [N] of the paper's run with
-inverse dynamics), the same events, summary and metadata; ``step="auto"`` picks the
-compiled loop for all three."""
+inverse dynamics; 1.2e-12 on the wrenches of the QP's lift-foot, 4.6e-13 of its paper
+run), the same events, summary and metadata; ``step="auto"`` picks the compiled loop for
+all five."""
 
 from __future__ import annotations
 
@@ -26,6 +29,18 @@ CASES = {
     "lift-foot": lambda: load_scenario("lift-foot").with_overrides(**NO_LIMITS),
     "lift-step": lambda: load_scenario("lift-foot").with_overrides(
         lift_step=(0.03, 0.0), **NO_LIMITS
+    ),
+    "paper-qp": lambda: load_scenario().with_overrides(law="qp", **NO_LIMITS),
+    "lift-qp": lambda: load_scenario("lift-foot").with_overrides(
+        law="qp",
+        lift_shift_time=0.5,
+        lift_rise_time=0.3,
+        lift_hold=0.1,
+        lift_lower_time=0.3,
+        lift_return_time=0.6,
+        duration=1.8,
+        control_dt=0.002,
+        **NO_LIMITS,
     ),
 }
 
@@ -66,13 +81,18 @@ def test_the_runs_are_not_trivial(pair):
     assert out.summary["completed"], out.summary["failure"]
     assert np.ptp(log["com"][:, 1]) > 0.01  # the CoM moved over a foot
     if name.startswith("lift"):
+        s = CASES[name]()
+        down = s.lift_shift_time + s.lift_rise_time + s.lift_hold + s.lift_lower_time
         assert set(log["phase"]) == {0, 1, 2}
         assert (log["contact_active"] == 0).any()  # a foot in the air
         hit = np.flatnonzero(np.abs(log["impulse"]).max(axis=(1, 2)) > 0)
-        assert len(hit) == 1 and log["t"][hit[0]] == pytest.approx(3.0)  # the touch-down
+        assert len(hit) == 1 and log["t"][hit[0]] == pytest.approx(down)  # the touch-down
         assert np.abs(log["impulse"]).max() > 1e-5  # measured 3.0e-5 N s: it lands slowly
         left = log.meta["feet"].index("left")
         assert log["sole_height"][:, left].min(axis=1).max() > 0.015  # it rose
+    if name.endswith("qp"):  # the QP solved every tick; around lift-off, bounds bind
+        assert log["law_status"].max() == 0
+        assert (log["law_active"].max() > 0) == name.startswith("lift"), name
 
 
 def _same_polygon(a, b) -> None:

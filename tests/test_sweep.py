@@ -164,7 +164,7 @@ def test_library_sweep_of_the_lift_foot_motion():
 
 def test_failed_runs_are_rows_with_their_failure(tmp_path, capsys):
     out = tmp_path / "sw"
-    argv = ["sweep", "--simulate", *SHORT, "--grid", "law=paper,qp",
+    argv = ["sweep", "--simulate", *SHORT, "--grid", "actuation=torque,servo",
             "--step", "compiled", "--out", str(out), "--quiet"]  # fmt: skip
     assert main(argv) == 1  # a run failed: exit 1, and its row says why
     df = read_results(out)

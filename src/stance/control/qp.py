@@ -93,6 +93,7 @@ class QPSettings:
     posture_kp: float = 100.0  # [1/s^2] the posture regularisation's PD
     posture_kd: float = 20.0  # [1/s]
     eps: float = 1e-10  # proxsuite's absolute tolerance
+    max_iter: int = 1000  # proxsuite's iteration limit
 
 
 @dataclass
@@ -340,7 +341,7 @@ class QPLaw:
             self._qp = proxsuite.proxqp.dense.QP(nx, neq, nin, True)
             self._qp.settings.eps_abs = self.settings.eps
             self._qp.settings.eps_rel = 0.0
-            self._qp.settings.max_iter = 1000
+            self._qp.settings.max_iter = self.settings.max_iter
             self._qp.settings.verbose = False
             self._shape = (nx, neq, nin)
             self._qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)

@@ -1,8 +1,8 @@
 """The compiled engine (:mod:`stance.fast`): our engine (the constrained dynamics, feet
 welded by the contact schedule, touch-down impacts) in C++, and the whole closed loop fused
 in one call where it applies (:func:`stance.fast.run.unsupported`: our engine, torque
-actuation, the paper's law or inverse dynamics, any plan of eq. (5) profiles, any contact
-schedule).
+actuation, the paper's law, inverse dynamics or the QP law, any plan of eq. (5) profiles,
+any contact schedule).
 
 It fills the same log as the step-by-step loop (every array of :mod:`stance.runlog`); the
 arrays it does not compute are those that its supported setups fix (recorded in
@@ -22,14 +22,12 @@ from stance.engines import native
 from stance.engines.base import StepFailed, StepOutput
 from stance.fast import _abi, _lib
 from stance.fast import library as fast
-from stance.fast.run import failure, make_run_setup, unsupported
+from stance.fast.run import failure, make_qp_setup, make_run_setup, unsupported
 
 # array -> (value it has in every setup the compiled loop supports, why)
 FIXED_ARRAYS = {
     "limit_active": (0.0, "our engine does not hold joints at limits"),
     "servo_saturated": (0.0, "torque actuation: no servo"),
-    "law_status": (0.0, "the paper's and the inverse-dynamics laws have no solver that can fail"),
-    "law_active": (0.0, "the paper's and the inverse-dynamics laws have no inequalities"),
 }
 RENAMED = {"tick_sigma": "ref_tick_sigma", "tick_ext": "ref_tick_extension"}
 RENAMED |= {"tick_limit": "ref_at_limit"}
@@ -41,9 +39,10 @@ class CompiledEngine:
     joint_friction_applied = False
 
     def __init__(self, setup, law, reference):
-        """``setup``: a :class:`stance.run.setup.Setup`; ``law``: its law (PaperLaw or
-        InverseDynamicsLaw); ``reference``: the joint reference's controller (transfer
-        'realized', with its limit step)."""
+        """``setup``: a :class:`stance.run.setup.Setup`; ``law``: its law (PaperLaw,
+        InverseDynamicsLaw or QPLaw); ``reference``: the joint reference's controller
+        (transfer 'realized', with its limit step; under the QP law the reference is the
+        QP's own plan, made in the library)."""
         self.setup, self.law, self.reference = setup, law, reference
         self.dt = setup.scenario.dt
         self._model: _lib.CompiledModel | None = None
@@ -64,7 +63,8 @@ class CompiledEngine:
             if lib is None:
                 raise _abi.UnsupportedError(f"compiled step: {fast.unavailable_reason()}")
             run_setup = make_run_setup(self.setup, self.law, self.reference)
-            self._model = _lib.CompiledModel(lib, self.setup.robot, run_setup)
+            qp = make_qp_setup(self.setup, self.law) if self.law.name == "qp" else None
+            self._model = _lib.CompiledModel(lib, self.setup.robot, run_setup, qp)
         return self._model
 
     def run_fused(self, setup, law, recorder) -> tuple[int, tuple[float, str, str] | None]:

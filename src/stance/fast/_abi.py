@@ -13,15 +13,16 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 4  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 6  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
 # Status codes of the C++ side (enum Status).
 OK, NONFINITE_STATE, H_NOT_PD, NONFINITE_ACC, CONTACT_ERROR = 0, 1, 2, 3, 4
-RPY_SINGULAR, JTHETA_SINGULAR = 5, 6
+RPY_SINGULAR, JTHETA_SINGULAR, QP_NOT_CONFIGURED = 5, 6, 7
 TRANSFERS = {"commanded": 0, "realized": 1, "direct": 2}
-LAWS = {"paper": 0, "inverse-dynamics": 1}  # enum LawKind
+LAWS = {"paper": 0, "inverse-dynamics": 1, "qp": 2}  # enum LawKind
+OBJECTIVES = {"task": 0, "joint": 1}  # SfQPConfig.objective
 KINDS = {"ramp": 0, "swing": 1}  # eq. (5) profile kinds
 _JOINT_CODES = {
     "JointModelFreeFlyer": 0,
@@ -61,6 +62,8 @@ LOG_KEYS = (
     "tick_sigma",
     "tick_ext",
     "tick_limit",
+    "law_status",
+    "law_active",
 )
 
 
@@ -181,6 +184,55 @@ class _Foot(C.Structure):
     ]
 
 
+class _QPConfig(C.Structure):
+    _fields_ = [
+        ("objective", C.c_int),
+        ("w_torso_horizontal", C.c_double),
+        ("w_torso_height", C.c_double),
+        ("w_torso_orientation", C.c_double),
+        ("w_swing_foot", C.c_double),
+        ("w_arms", C.c_double),
+        ("w_posture", C.c_double),
+        ("w_internal_forces", C.c_double),
+        ("period", C.c_double),
+        ("friction", C.c_double),
+        ("weight", C.c_double),
+        ("torque_limits", P_DBL),
+        ("velocity_limits", P_DBL),
+        ("damping_step", C.c_double),
+        ("min_normal_force", C.c_double),
+        ("cop_margin", C.c_double),
+        ("limit_deceleration", C.c_double),
+        ("reach_margin", C.c_double),
+        ("reach_deceleration", C.c_double),
+        ("posture_kp", C.c_double),
+        ("posture_kd", C.c_double),
+        ("eps", C.c_double),
+        ("max_iter", C.c_int),
+        ("q_posture", P_DBL),
+        ("sole_size", P_DBL),
+        ("sole_placement", P_DBL),
+        ("n_reach", C.c_int),
+        ("reach_hip", P_INT),
+        ("reach_ankle", P_INT),
+        ("reach", P_DBL),
+    ]
+
+
+class _QPTick(C.Structure):
+    _fields_ = [
+        ("a", P_DBL),
+        ("wrenches", P_DBL),
+        ("status", C.c_int),
+        ("active", C.c_int),
+        ("n_x", C.c_int),
+        ("n_eq", C.c_int),
+        ("n_in", C.c_int),
+        ("iterations", C.c_int),
+        ("solver_status", C.c_int),
+    ]
+
+
 # the structs of cpp/api.h in the order of sf_layout's ``which``
 STRUCTS: dict[str, type[C.Structure]] = {
     "SfModelSpec": _ModelSpec,
@@ -189,6 +241,8 @@ STRUCTS: dict[str, type[C.Structure]] = {
     "SfResult": _Result,
     "SfDynamics": _Dynamics,
     "SfFoot": _Foot,
+    "SfQPConfig": _QPConfig,
+    "SfQPTick": _QPTick,
 }
 
 
@@ -240,6 +294,12 @@ def declare(lib: C.CDLL) -> None:
     lib.sf_load_share.restype = d
     lib.sf_load_share.argtypes = [vp, i, d]
     lib.sf_profile.argtypes = [vp, P_DBL, P_DBL, P_DBL, i, P_DBL]
+    lib.sf_qp_configure.argtypes = [vp, C.POINTER(_QPConfig)]
+    lib.sf_qp_law.argtypes = [
+        vp, d, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Foot), C.POINTER(_QPTick),
+        C.POINTER(_Result),
+    ]  # fmt: skip
+    lib.sf_qp_replay.argtypes = [vp, i, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Result)]
 
 
 def layout(lib: C.CDLL) -> dict[str, tuple[int, list[tuple[str, int, int]]]]:

@@ -1,7 +1,7 @@
 """ctypes binding of ``stance_fast.cpp``: :class:`CompiledModel`, a robot and a run's
 constants living in the compiled library, and its calls: the whole loop (:meth:`run`) and
-each stage alone, for the parity tests (step, impact, controller, law, one log row, the
-support polygon, the plan's references and load shares).
+each stage alone, for the parity tests (step, impact, controller, law, the QP law's tick,
+one log row, the support polygon, the plan's references and load shares).
 
 The C++ side holds a Pinocchio model rebuilt from the Python model (joint types, parents,
 placements, inertias, armature, gravity and the contact frames, copied bit for bit) and
@@ -18,8 +18,10 @@ import numpy as np
 
 from stance.fast._abi import (
     _JOINT_CODES,
+    LAWS,
     LOG_KEYS,
     OK,
+    QP_NOT_CONFIGURED,
     TRANSFERS,
     UnsupportedError,
     _Config,
@@ -31,11 +33,13 @@ from stance.fast._abi import (
     _ModelSpec,
     _pd,
     _pi,
+    _QPConfig,
+    _QPTick,
     _Result,
     _se3_rows,
     kinematics_error,
 )
-from stance.fast.setup import RunSetup
+from stance.fast.setup import QPSetup, RunSetup
 from stance.runlog import array_shapes
 
 __all__ = ["CompiledModel", "RunSetup", "log_shapes"]
@@ -50,12 +54,16 @@ def log_shapes(N: int, nq: int, nv: int, k: int) -> dict[str, tuple[int, ...]]:
 
 
 class CompiledModel:
-    """A RobotModel and a RunSetup living in the compiled library (one handle)."""
+    """A RobotModel and a RunSetup living in the compiled library (one handle); under the QP
+    law (``setup.law``), its QPSetup too."""
 
-    def __init__(self, lib: C.CDLL, robot, setup: RunSetup):
+    def __init__(self, lib: C.CDLL, robot, setup: RunSetup, qp: QPSetup | None = None):
         self._lib = lib
         self.robot = robot
         self.setup = setup
+        self.qp = qp
+        if (setup.law == LAWS["qp"]) != (qp is not None):
+            raise UnsupportedError("compiled step: a QP setup goes with the QP law, and only")
         self.nq, self.nv, self.k = robot.nq, robot.nv, len(setup.feet)
         for f in setup.feet:
             if len(robot.feet[f].leg_v) != 6:
@@ -71,6 +79,12 @@ class CompiledModel:
         if not handle:
             raise UnsupportedError("compiled step: the library could not build this model")
         self._h: C.c_void_p | None = C.c_void_p(handle)
+        if qp is not None:
+            qcfg = self._qp_config(qp)
+            st = lib.sf_qp_configure(self._h, C.byref(qcfg))
+            self._keep.clear()
+            if st != OK:
+                raise UnsupportedError("compiled step: the library refused the QP law's settings")
         self.active = tuple(setup.feet[i] for i in np.flatnonzero(setup.initial_active))
 
     def __del__(self) -> None:
@@ -134,6 +148,14 @@ class CompiledModel:
             **{key: self._arr(val) for key, val in dbls.items()},
             **s.numbers(),
         )
+
+    def _qp_config(self, qp: QPSetup) -> _QPConfig:
+        ints = ("reach_hip", "reach_ankle")
+        args = {
+            key: (self._arr(val, key in ints) if isinstance(val, np.ndarray) else val)
+            for key, val in qp.fields().items()
+        }
+        return _QPConfig(**args)
 
     # ------------------------------------------------------------------------- calls
     def run(
@@ -282,6 +304,41 @@ class CompiledModel:
         if st != OK:
             raise kinematics_error(st, res.value)
         return tau, u, self._feet(feet), W
+
+    def qp_law(self, t: float, q: np.ndarray, v: np.ndarray) -> dict[str, Any]:
+        """One tick of the QP law on the current contacts (QPLaw.__call__; the solver kept
+        from the last call): tau (nv,), u (n,), feet, a (nv,), wrenches (k_a, 6), status (0
+        solved, 1 fell back), active, the QP's size (n_x, n_eq, n_in), proxsuite's
+        iterations and status (its QPSolverOutput)."""
+        tau, u, a = np.empty(self.nv), np.empty(self.nv - 6), np.empty(self.nv)
+        W = np.empty((len(self.active), 6))
+        feet = (_Foot * self.k)()
+        out, res = _QPTick(a=_pd(a), wrenches=_pd(W)), _Result()
+        qc, vc = _d(q), _d(v)
+        st = self._lib.sf_qp_law(
+            self._h, t, _pd(qc), _pd(vc), _pd(tau), _pd(u), feet, C.byref(out), C.byref(res)
+        )
+        if st == QP_NOT_CONFIGURED:
+            raise UnsupportedError("compiled step: this model's law is not the QP law")
+        if st != OK:
+            raise kinematics_error(st, res.value)
+        keys = ("status", "active", "n_x", "n_eq", "n_in", "iterations", "solver_status")
+        return {"tau": tau, "u": u, "feet": self._feet(feet), "a": a, "wrenches": W} | {
+            key: int(getattr(out, key)) for key in keys
+        }
+
+    def qp_replay(self, t: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """The QP law at the states (t (n,), q (n, nq), v (n, nv)) in order, in one call, on
+        the current contacts (a timing loop without a Python call per tick): tau (n, nv)."""
+        t, q, v = _d(t), _d(q), _d(v)
+        tau = np.empty((len(t), self.nv))
+        res = _Result()
+        st = self._lib.sf_qp_replay(self._h, len(t), _pd(t), _pd(q), _pd(v), _pd(tau), C.byref(res))
+        if st == QP_NOT_CONFIGURED:
+            raise UnsupportedError("compiled step: this model's law is not the QP law")
+        if st != OK:
+            raise kinematics_error(st, res.value)
+        return tau
 
     def row(
         self,

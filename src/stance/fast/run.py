@@ -3,12 +3,15 @@ arrays of :class:`~stance.fast.setup.RunSetup` (handed to the library once), and
 compiled loop covers (:func:`unsupported`).
 
 Compiled: our engine (feet welded by the contact schedule, touch-down impacts), torque
-actuation, the paper's law (eq. 12) and the inverse-dynamics law (with the plan's load
-shares and the damping feedforward), any plan made of eq. (5) profiles (time-shifted, per
-axis) for the torso and for each foot, any contact schedule, legs of six joints.
+actuation, the paper's law (eq. 12), the inverse-dynamics law (with the plan's load
+shares and the damping feedforward) and the QP law (its settings as
+:class:`~stance.fast.setup.QPSetup`, :func:`make_qp_setup`; its joint reference its own
+plan), any plan made of eq. (5) profiles (time-shifted, per axis) for the torso and for
+each foot, any contact schedule, legs of six joints.
 Not compiled: joint limits in the dynamics (``[contact] joint_limits``, stance.joint_limits),
-the QP law, a walk's world references (``Plan.references``), MuJoCo, servo actuation, a law whose controller respects joint limits, a load
-share other than the plan's.
+a walk's world references (``Plan.references``, the QP law's CoM and world swing-foot
+tasks among them), MuJoCo, servo actuation, a law whose controller respects joint limits,
+a load share other than the plan's.
 """
 
 from __future__ import annotations
@@ -17,8 +20,8 @@ import numpy as np
 
 from stance import dynamics as dyn
 from stance.fast import _abi
-from stance.fast._abi import KINDS, LAWS, UnsupportedError, _se3_rows
-from stance.fast.setup import RunSetup
+from stance.fast._abi import KINDS, LAWS, OBJECTIVES, UnsupportedError, _se3_rows
+from stance.fast.setup import QPSetup, RunSetup
 from stance.zmp import sole_corners_world
 
 SUPPORTED = {"engine": "stance", "actuation": "torque"}
@@ -165,6 +168,55 @@ def make_run_setup(setup, law, reference) -> RunSetup:
         upper=robot.upper,
         limit_dt=0.0 if limit_dt is None else float(limit_dt),
         other_q0=np.asarray(ctrl.other_q0, dtype=float),
+    )
+
+
+def make_qp_setup(setup, law) -> QPSetup:
+    """The QPSetup of a setup's QP law (:class:`stance.control.qp.QPLaw`); refuses one that
+    follows a plan's world references."""
+    if getattr(law, "references", None) is not None:
+        raise UnsupportedError("compiled step: a QP law with world references (a walk's)")
+    st, w, robot = law.settings, law.settings.weights, setup.robot
+    if st.objective not in OBJECTIVES:
+        raise UnsupportedError(f"compiled step: QP objective {st.objective!r}")
+    feet = tuple(setup.feet)
+    sole = []
+    for f in feet:
+        frame = robot.model.frames[robot.feet[f].sole_frame]
+        if frame.parentJoint != robot.feet[f].joint:
+            raise UnsupportedError(f"compiled step: foot {f!r}: its sole is on another joint")
+        sole.append(_se3_rows(frame.placement))
+    geoms = list(law.geoms.values())
+    return QPSetup(
+        objective=OBJECTIVES[st.objective],
+        w_torso_horizontal=w.torso_horizontal,
+        w_torso_height=w.torso_height,
+        w_torso_orientation=w.torso_orientation,
+        w_swing_foot=w.swing_foot,
+        w_arms=w.arms,
+        w_posture=w.posture,
+        w_internal_forces=w.internal_forces,
+        period=st.period,
+        friction=st.friction,
+        weight=st.weight,
+        torque_limits=np.asarray(st.torque_limits, dtype=float),
+        velocity_limits=np.asarray(st.velocity_limits, dtype=float),
+        damping_step=st.damping_step,
+        min_normal_force=st.min_normal_force,
+        cop_margin=st.cop_margin,
+        limit_deceleration=st.limit_deceleration,
+        reach_margin=st.reach_margin,
+        reach_deceleration=st.reach_deceleration,
+        posture_kp=st.posture_kp,
+        posture_kd=st.posture_kd,
+        eps=st.eps,
+        max_iter=st.max_iter,
+        q_posture=np.asarray(law.q_posture, dtype=float),
+        sole_size=np.array([robot.description.foot(f).sole_size for f in feet], dtype=float),
+        sole_placement=np.array(sole),
+        reach_hip=np.array([g.hip_id for g in geoms], dtype=int),
+        reach_ankle=np.array([g.ankle_id for g in geoms], dtype=int),
+        reach=np.array([g.reach for g in geoms], dtype=float),
     )
 
 

@@ -54,7 +54,7 @@ class RunSetup:
     dls_threshold: float
     dls_max_damping: float
     other_joints: np.ndarray  # (n_other,) int
-    law: int  # 0 paper, 1 inverse dynamics
+    law: int  # 0 paper, 1 inverse dynamics, 2 the QP law (its settings: QPSetup)
     hhat: np.ndarray  # (n,) eq. (12)
     base_weight: float  # inverse dynamics
     damping_step: float  # [s]
@@ -109,3 +109,46 @@ class RunSetup:
             key: val for key, val in self._items() if not isinstance(val, np.ndarray)
         }
         return out | {key: len(getattr(self, arr)) for key, arr in COUNTS.items()}
+
+
+@dataclass(frozen=True, eq=False)
+class QPSetup:
+    """The QP law's part (``SfQPConfig`` of ``cpp/api.h``, :mod:`stance.control.qp`'s
+    QPSettings and QPWeights), feet in contact order, made by
+    :func:`stance.fast.run.make_qp_setup`."""
+
+    objective: int  # 0 "task", 1 "joint"
+    w_torso_horizontal: float
+    w_torso_height: float
+    w_torso_orientation: float
+    w_swing_foot: float
+    w_arms: float
+    w_posture: float
+    w_internal_forces: float  # [1/N^2]
+    period: float  # [s]
+    friction: float
+    weight: float  # [N]
+    torque_limits: np.ndarray  # (n,) [N m]
+    velocity_limits: np.ndarray  # (n,) [rad/s]
+    damping_step: float  # [s]
+    min_normal_force: float  # [fraction of the weight]
+    cop_margin: float
+    limit_deceleration: float  # [rad/s^2]
+    reach_margin: float
+    reach_deceleration: float  # [m/s^2]
+    posture_kp: float
+    posture_kd: float
+    eps: float
+    max_iter: int
+    q_posture: np.ndarray  # (n,) [rad]
+    sole_size: np.ndarray  # (k, 2) [m]
+    sole_placement: np.ndarray  # (k, 12) in the sole joint's frame
+    reach_hip: np.ndarray  # (n_reach,) int, QPLaw.geoms order
+    reach_ankle: np.ndarray  # (n_reach,) int
+    reach: np.ndarray  # (n_reach,) [m]
+
+    def fields(self) -> dict[str, Any]:
+        """Its fields by the C type they cross as: ints and floats as numbers, the arrays
+        as float64 or int32 (``reach_hip``, ``reach_ankle``), plus ``n_reach``."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        return out | {"n_reach": len(self.reach)}

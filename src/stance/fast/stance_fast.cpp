@@ -6,6 +6,7 @@
 //
 //   cpp/controller.hpp  eq. (9)-(11): stance.control.operational (active and swing feet)
 //   cpp/laws.hpp        eq. (12) (PaperLaw) and constrained inverse dynamics
+//   cpp/qp.hpp          the whole-body QP law (QPLaw, proxsuite), wrench_cone.hpp its cones
 //   cpp/dynamics.hpp    eq. (1)-(4), the semi-implicit step, the touch-down impact
 //   cpp/trajectory.hpp  eq. (5) profiles summed per axis, the plan's load shares
 //   cpp/support.hpp     ZMP, convex hull, signed margin
@@ -58,8 +59,8 @@ int sf_version()
   return SF_ABI_VERSION;
 }
 
-// The layout of struct `which` (0..5: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
-// SfFoot): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
+// The layout of struct `which` (0..7: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
+// SfFoot, SfQPConfig, SfQPTick): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
 // field names "Name:field0,field1,..." into names (cap_names bytes). Returns the numbers
 // written, -1 for no such struct or too small a buffer.
 int sf_layout(int which, long long * out, int cap, char * names, int cap_names)
@@ -100,6 +101,21 @@ void * sf_new(const SfModelSpec * spec, const SfConfig * config)
 void sf_free(void * h)
 {
   delete static_cast<Sim *>(h);
+}
+
+// The QP law's settings for a run whose law is the QP (SfConfig.law 2), before sf_run and
+// the stage calls; the arrays are copied. Returns 0, -1 for another law or invalid settings.
+int sf_qp_configure(void * h, const SfQPConfig * config)
+{
+  try
+  {
+    static_cast<Sim *>(h)->configure_qp(*config);
+  }
+  catch (...)
+  {
+    return -1;
+  }
+  return sf::OK;
 }
 
 // The whole closed loop from q0, v0 = 0 (stance.run.loop.closed_loop). stage_ns (5,)
@@ -253,6 +269,8 @@ int sf_law(void * h, double t, const double * q, const double * v, double * tau,
            SfFoot * feet, double * wrenches, SfResult * res)
 {
   Sim & s = *static_cast<Sim *>(h);
+  if (s.law.kind == sf::QP && !s.qp)
+    return sf::QP_NOT_CONFIGURED;
   const Vec qv = Eigen::Map<const Vec>(q, s.nq), vv = Eigen::Map<const Vec>(v, s.nv);
   sf::Command cmd;
   try
@@ -268,6 +286,71 @@ int sf_law(void * h, double t, const double * q, const double * v, double * tau,
   copy_feet(cmd, feet);
   if (wrenches != nullptr && s.law.kind == sf::INVERSE_DYNAMICS)
     Eigen::Map<Vec>(wrenches, s.dyn.m) = s.law.F;
+  if (wrenches != nullptr && s.law.kind == sf::QP)
+    Eigen::Map<Vec>(wrenches, s.dyn.m) = s.qp->F;
+  return sf::OK;
+}
+
+// One tick of the QP law (QPLaw.__call__) at (t, q, v) on the current contacts, its solver
+// kept from the previous call (as the Python law keeps its own): tau (nv,), the command u
+// (n,) and feet (k,), and what the QP found (accelerations, wrenches, status, size).
+int sf_qp_law(void * h, double t, const double * q, const double * v, double * tau, double * u,
+              SfFoot * feet, SfQPTick * out, SfResult * res)
+{
+  Sim & s = *static_cast<Sim *>(h);
+  if (s.law.kind != sf::QP || !s.qp)
+    return sf::QP_NOT_CONFIGURED;
+  const Vec qv = Eigen::Map<const Vec>(q, s.nq), vv = Eigen::Map<const Vec>(v, s.nv);
+  sf::Command cmd;
+  try
+  {
+    s.control(t, qv, vv, cmd, s.wt);
+  }
+  catch (const sf::KinematicsFailure & e)
+  {
+    return fail(e, res);
+  }
+  Eigen::Map<Vec>(tau, s.nv) = s.wt;
+  Eigen::Map<Vec>(u, s.n) = cmd.u;
+  copy_feet(cmd, feet);
+  const sf::QPLaw & qp = *s.qp;
+  Eigen::Map<Vec>(out->a, s.nv) = qp.x.head(s.nv);
+  Eigen::Map<Vec>(out->wrenches, s.dyn.m) = qp.F;
+  out->status = qp.status;
+  out->active = qp.active;
+  out->n_x = (int)qp.g.size();
+  out->n_eq = (int)qp.b.size();
+  out->n_in = (int)qp.l.size();
+  out->iterations = qp.iterations;
+  out->solver_status = qp.solver_status;
+  return sf::OK;
+}
+
+// The QP law's per-tick cost without a Python call per tick: `n` ticks at the states
+// (t (n,), Q (n, nq), V (n, nv)) on the current contacts, in order (the solver kept between
+// them); tau (n, nv) written when given. Returns 0 or the first failure's status.
+int sf_qp_replay(void * h, int n, const double * t, const double * Q, const double * V,
+                 double * T, SfResult * res)
+{
+  Sim & s = *static_cast<Sim *>(h);
+  if (s.law.kind != sf::QP || !s.qp)
+    return sf::QP_NOT_CONFIGURED;
+  sf::Command cmd;
+  try
+  {
+    for (int i = 0; i < n; ++i)
+    {
+      s.wq = Eigen::Map<const Vec>(Q + (std::size_t)i * s.nq, s.nq);
+      s.wv = Eigen::Map<const Vec>(V + (std::size_t)i * s.nv, s.nv);
+      s.control(t[i], s.wq, s.wv, cmd, s.wt);
+      if (T != nullptr)
+        Eigen::Map<Vec>(T + (std::size_t)i * s.nv, s.nv) = s.wt;
+    }
+  }
+  catch (const sf::KinematicsFailure & e)
+  {
+    return fail(e, res);
+  }
   return sf::OK;
 }
 

@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 4
+#define SF_ABI_VERSION 6
 
 extern "C" {
 
@@ -78,6 +78,41 @@ struct SfConfig
   const double * other_q0;    // (n_other,) the arms' PD targets: their start angles [rad]
 };
 
+// The QP law (stance.control.qp.QPLaw: QPSettings and QPWeights), for a run whose SfConfig
+// has law 2; set by sf_qp_configure after sf_new. Feet in contact order (k of them).
+struct SfQPConfig
+{
+  int objective;                  // 0 "task" (the weighted tasks), 1 "joint"
+  double w_torso_horizontal;      // the reference foot's x, y relative to the torso
+  double w_torso_height;          // its z
+  double w_torso_orientation;
+  double w_swing_foot;
+  double w_arms;
+  double w_posture;
+  double w_internal_forces;       // [1/N^2]
+  double period;                  // [s] the control period T the bounds hold over
+  double friction;                // the floor's mu (the pyramid takes mu / sqrt 2)
+  double weight;                  // [N] the robot's weight
+  const double * torque_limits;   // (n,) [N m]
+  const double * velocity_limits; // (n,) [rad/s]
+  double damping_step;            // [s] the implicit friction's step (0: none)
+  double min_normal_force;        // [fraction of the weight] per foot, times its share
+  double cop_margin;              // [fraction of the sole's half-sizes]
+  double limit_deceleration;      // [rad/s^2]
+  double reach_margin;            // [fraction of the reach]
+  double reach_deceleration;      // [m/s^2]
+  double posture_kp, posture_kd;  // [1/s^2], [1/s]
+  double eps;                     // proxsuite's eps_abs (eps_rel 0)
+  int max_iter;                   // proxsuite's max_iter
+  const double * q_posture;       // (n,) the legs' posture targets [rad] (the start angles)
+  const double * sole_size;       // (k, 2) x, y extent of each sole [m]
+  const double * sole_placement;  // (k, 12) each sole frame in its sole_joint's frame
+  int n_reach;                    // the reach rows, in QPLaw.geoms order
+  const int * reach_hip;          // (n_reach,) Pinocchio joint ids
+  const int * reach_ankle;        // (n_reach,)
+  const double * reach;           // (n_reach,) hip-to-ankle reach [m]
+};
+
 struct SfLog // the rows of the RunLog the loop makes (the Recorder's post-pass adds the rest)
 {
   double *t, *q, *v, *q_paper, *tau, *wrenches, *zmp, *zmp_margin, *com;
@@ -87,6 +122,8 @@ struct SfLog // the rows of the RunLog the loop makes (the Recorder's post-pass 
   double *phase, *contact_active, *impulse; // (N,), (N, k), (N, k, 6) the schedule's
   double *tick_sigma, *tick_ext; // (N, k) kinematic-reference tick at row k, NaN if none
   double *tick_limit;            // (N, n) 1 where the reference sits on a joint limit
+  double *law_status, *law_active; // (N,) the QP law's last tick: 1 fell back; bounds on
+                                   // their limit (-1 after a fallback); 0 for other laws
 };
 
 struct SfResult
@@ -113,6 +150,17 @@ struct SfFoot
 {
   double x[6], x_ref[6], error[6], u_x[6], u_q[6];
   double sigma_min, damping;
+};
+
+struct SfQPTick // what one tick of the QP law found (sf_qp_law)
+{
+  double * a;        // (nv,) the planned accelerations
+  double * wrenches; // (m,) the planned wrenches, active feet in contact order
+  int status;        // 0 solved, 1 fell back to the equalities' solution
+  int active;        // inequalities on their bound (rows and box), -1 after a fallback
+  int n_x, n_eq, n_in; // the QP's size: variables, equalities, inequality rows
+  int iterations;    // proxsuite's
+  int solver_status; // proxsuite's QPSolverOutput (0 PROXQP_SOLVED)
 };
 
 } // extern "C"

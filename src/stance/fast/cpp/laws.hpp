@@ -17,6 +17,7 @@ namespace sf
   {
     PAPER = 0,
     INVERSE_DYNAMICS = 1,
+    QP = 2, // cpp/qp.hpp (configured by sf_qp_configure), run by Sim::control
   };
 
   struct Law
@@ -39,7 +40,7 @@ namespace sf
     , use_load(c.use_load != 0)
     , load(c.nfeet)
     {
-      if (kind != PAPER && kind != INVERSE_DYNAMICS)
+      if (kind != PAPER && kind != INVERSE_DYNAMICS && kind != QP)
         throw std::invalid_argument("law");
       for (int i = 0; i < c.nfeet && use_load; ++i)
         for (int b = c.load_start[i]; b < c.load_start[i + 1]; ++b)

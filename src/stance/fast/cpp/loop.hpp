@@ -3,7 +3,9 @@
 // touch-down welds it where it is on the floor plane and applies the inelastic impact),
 // the law at a controller tick (zero-order hold) and at every switch, the semi-implicit
 // step, one row of the log (stance.run.recorder.Recorder.record: the ZMP of the wrenches
-// and the phase's support-polygon margin, CoM, torso pose, leg extension, sole corners), and the kinematic integration of the controller (stance.run.reference).
+// and the phase's support-polygon margin, CoM, torso pose, leg extension, sole corners), and
+// the joint reference (stance.run.reference): the kinematic integration of the controller,
+// or under the QP law its own plan (PlannedReference: the QP on the reference's state).
 #pragma once
 
 #include <pinocchio/algorithm/joint-configuration.hpp>
@@ -14,6 +16,7 @@
 #include "dynamics.hpp"
 #include "laws.hpp"
 #include "model.hpp"
+#include "qp.hpp"
 #include "support.hpp"
 
 namespace sf
@@ -56,6 +59,15 @@ namespace sf
     Vec impulse;                    // (6k) of the last touch-down, contact order
     int impulse_row;
     Vec wq, wv, wt, wqn, wvn; // the C functions' work vectors: no allocation per call
+    // the QP law (law kind QP): the law's QP, and the joint reference's plan (its own QP,
+    // controller and dynamics on the reference's state, its feet welded where it lands them)
+    std::unique_ptr<QPLaw> qp, qp_ref;
+    std::unique_ptr<Controller> ref_ctrl;
+    std::unique_ptr<Dynamics> ref_dyn;
+    std::vector<int> ref_active;
+    Command plan_cmd;
+    Vec tau_ref;
+    int law_status, law_active; // the last tick's (the log's law_status, law_active)
 
     Sim(const SfModelSpec & spec, const SfConfig & c)
     : model(build_model(spec))
@@ -71,6 +83,7 @@ namespace sf
     , switch_phase(c.switch_phase, c.switch_phase + c.n_switches)
     , impulse(Vec::Zero(6 * c.nfeet)), impulse_row(-1)
     , wq(nq), wv(nv), wt(nv), wqn(nq), wvn(nv)
+    , law_status(0), law_active(0)
     {
       for (int i = 0; i < k; ++i)
       {
@@ -95,8 +108,27 @@ namespace sf
       for (int p : switch_phase)
         if (p < 0 || p >= c.n_phases)
           throw std::invalid_argument("switch phase");
+      if (law.kind == QP)
+      {
+        ref_ctrl.reset(new Controller(ctrl));
+        ref_dyn.reset(new Dynamics(dyn));
+      }
       const Vec q0 = pin::neutral(model);
       start(q0);
+    }
+
+    // sf_qp_configure: the QP law's settings (law kind QP only).
+    void configure_qp(const SfQPConfig & c)
+    {
+      if (law.kind != QP)
+        throw std::invalid_argument("not a QP law");
+      qp.reset(new QPLaw(c, soles.joint, nv));
+      qp_ref.reset(new QPLaw(c, soles.joint, nv));
+    }
+
+    const std::vector<LoadShare> * load() const
+    {
+      return law.use_load ? &law.load : nullptr;
     }
 
     // ------------------------------------------------------------------- the phases
@@ -128,6 +160,15 @@ namespace sf
       corners_ref = corners0;
       phase_count = 0;
       impulse_row = -1;
+      law_status = law_active = 0;
+      if (qp)
+      {
+        qp->reset();
+        qp_ref->reset();
+        ref_dyn->target = target0;
+        ref_active = active;
+        ref_dyn->set_active(dyn.act);
+      }
     }
 
     // stance.run.loop._switch at step `row`, then Recorder.start_phase: kept feet keep
@@ -167,8 +208,44 @@ namespace sf
     bool control(double t, const Vec & q, const Vec & v, Command & cmd, Vec & tau)
     {
       ctrl.command(t, q, v, 0, cmd, false, active.data());
+      if (law.kind == QP) // leaves dyn's terms at (q, v), untouched
+      {
+        qp->tick(t, q, v, cmd, ctrl, dyn, active, load(), tau);
+        law_status = qp->status;
+        law_active = qp->active;
+        return true;
+      }
       law.torques(t, q, v, cmd, dyn, tau);
       return law.kind == INVERSE_DYNAMICS;
+    }
+
+    // PlannedReference.advance at a controller tick from t: the QP on the reference's state
+    // (qk, vk), its feet following the schedule (a foot that lands is welded where the
+    // reference has it), its accelerations integrated; the joints kept inside their limits.
+    void plan_tick(double t, Vec & qk, Vec & vk, Vec & qk_next, std::vector<double> & ref_sigma,
+                   SfLog & L, int s)
+    {
+      if (ref_active != active)
+      {
+        for (int i = 0; i < k; ++i)
+          if (active[i] && !ref_active[i])
+            ref_dyn->target[i] = ref_dyn->placed(i, qk, floor_z);
+        ref_active = active;
+        ref_dyn->set_active(dyn.act);
+      }
+      ref_ctrl->command(t, qk, vk, 0, plan_cmd, false, active.data());
+      qp_ref->tick(t, qk, vk, plan_cmd, *ref_ctrl, *ref_dyn, active, load(), tau_ref);
+      const Data & d = ref_dyn->data; // at qk
+      for (int i = 0; i < k; ++i)
+      {
+        ref_sigma[i] = plan_cmd.feet[i].sigma_min;
+        L.tick_sigma[s * k + i] = plan_cmd.feet[i].sigma_min;
+        L.tick_ext[s * k + i] = (d.oMi[ankle[i]].translation() - d.oMi[hip[i]].translation()).norm();
+      }
+      vk += qp_ref->x.head(nv) * control_dt;
+      pin::integrate(model, qk, vk * control_dt, qk_next);
+      qk.swap(qk_next);
+      saturate(qk, vk, L.tick_limit + s * n);
     }
 
     // ------------------------------------------------------------------- one row
@@ -246,6 +323,8 @@ namespace sf
       }
       Eigen::Map<Vec>(L.joint_ref + row * n, n) = qk.tail(n);
       std::fill(L.tick_limit + row * n, L.tick_limit + (row + 1) * n, 0.0);
+      L.law_status[row] = law_status;
+      L.law_active[row] = law_active;
     }
 
     // JointReference._saturate: flag the joints on a limit, clip any beyond it and zero
@@ -278,6 +357,12 @@ namespace sf
         stage_ns[stage] += std::chrono::duration<double, std::nano>(now - mark).count();
         mark = now;
       };
+      if (law.kind == QP && !qp)
+      {
+        res.status = QP_NOT_CONFIGURED;
+        res.rows = res.step = 0;
+        return;
+      }
       Vec q = Eigen::Map<const Vec>(q0, nq), v = Vec::Zero(nv);
       Vec qk = q, vk = Vec::Zero(nv), q_next(nq), v_next(nv), tau(nv), qk_next(nq);
       Command cmd, kin;
@@ -335,7 +420,12 @@ namespace sf
           break;
         q.swap(q_next);
         v.swap(v_next);
-        if (s % every == 0) // the joint reference, at the controller rate
+        if (s % every == 0 && law.kind == QP) // the QP's plan, at the controller rate
+        {
+          plan_tick(t, qk, vk, qk_next, ref_sigma, L, s);
+          lap(3);
+        }
+        else if (s % every == 0) // the joint reference, at the controller rate
         {
           ctrl.command(t, qk, vk, 1, kin, ctrl.limit_dt > 0, active.data());
           for (int i = 0; i < k; ++i)

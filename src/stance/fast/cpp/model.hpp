@@ -84,6 +84,7 @@ namespace sf
     CONTACT_ERROR = 4,   // max |e_c| beyond max_contact_error
     RPY_SINGULAR = 5,    // matrix_to_rpy at |pitch| = 90 deg (raises in Python)
     JTHETA_SINGULAR = 6, // J_theta_inv at cos(pitch) = 0 (raises in Python)
+    QP_NOT_CONFIGURED = 7, // a QP law run without sf_qp_configure
   };
 
   struct KinematicsFailure
