@@ -1,11 +1,13 @@
 """The QP law's cost a tick (issue 12) beside MuJoCo's ``mj_step`` in the same rounds.
 
 The states are those of the paper's scenario under the QP law (double support, the
-Bioloid); each round times the law (``QPLaw.__call__``: the
-operational-space command, the dynamics terms, building and solving the QP with proxsuite)
-over 200 of them, and ``mj_step`` on the exported scene over as many steps; medians per
-call and their ratio. The yardstick (the project's guide): TSID 1.10 on the same robot in
-double support, 87.6 us a tick, 4.85 x ``mj_step``.
+Bioloid); each round times the compiled law (``stance.fast``: cpp/qp.hpp, the operational-
+space command, the dynamics terms, building and solving the QP with proxsuite's C++ dense
+solver, the 200 ticks in one call), the Python law (``QPLaw.__call__``: the same, with
+proxsuite's Python binding) over the same 200 states, and ``mj_step`` on the exported scene
+over as many steps; medians per call and the median of the per-round ratios. Issue 12's
+goal: at most 10 x ``mj_step``. The yardstick (the project's guide): TSID 1.10 on the same
+robot in double support, 87.6 us a tick, 4.85 x ``mj_step``.
 
     .venv/bin/python bench/bench_qp.py [--rounds 7]
 """
@@ -20,6 +22,8 @@ import numpy as np
 
 from stance import dynamics as dyn
 from stance.engines.mujoco import build_scene
+from stance.fast import library as fast
+from stance.fast.bench import QP_GOAL, compiled_model
 from stance.run.setup import make_law, make_setup
 from stance.scenario import load_scenario
 from stance.sim import simulate
@@ -35,26 +39,40 @@ def main() -> None:
     law = make_law(setup)
     contacts = dyn.ContactSet.from_state(setup.robot, setup.q0, setup.feet, floor_z=s.floor_z)
     rows = np.linspace(0, len(run.log) - 1, 200).astype(int)
-    Q, V = run.log["q"][rows], run.log["v"][rows]
+    T, Q, V = run.log["t"][rows], run.log["q"][rows], run.log["v"][rows]
+    # the same law compiled (joint limits in the dynamics, which the law does not see, are
+    # not compiled: the model is made without them)
+    cm = compiled_model(s.with_overrides(joint_limits=False)) if fast.available() else None
     scene = build_scene(setup.robot.description, s, setup.q0_paper)
     d = mujoco.MjData(scene.model)
     mujoco.mj_resetDataKeyframe(scene.model, d, scene.model.key("initial").id)
-    qp, mj = [], []
+    compiled, python, mj = [], [], []
     for _ in range(a.rounds):
+        if cm is not None:
+            t0 = time.perf_counter()
+            cm.qp_replay(T, Q, V)
+            compiled.append((time.perf_counter() - t0) / len(rows))
         t0 = time.perf_counter()
-        for q, v, t in zip(Q, V, run.log["t"][rows], strict=True):
+        for q, v, t in zip(Q, V, T, strict=True):
             law(float(t), q, v, contacts)
-        qp.append((time.perf_counter() - t0) / len(rows))
+        python.append((time.perf_counter() - t0) / len(rows))
         t0 = time.perf_counter()
         for _ in range(len(rows) * s.mj_substeps):
             mujoco.mj_step(scene.model, d)
         mj.append((time.perf_counter() - t0) / (len(rows) * s.mj_substeps))  # one call
     prob = law.problem
-    q_us, m_us = 1e6 * float(np.median(qp)), 1e6 * float(np.median(mj))
     assert prob is not None
     size = f"{prob.H.shape[0]} variables, {prob.A.shape[0]} equalities, {prob.C.shape[0]} rows"
-    print(f"QP law a tick: {q_us:.1f} us ({size}); one mj_step call: {m_us:.1f} us; "
-          f"ratio {q_us / m_us:.1f} (TSID 1.10: 4.85)")  # fmt: skip
+    m_us = 1e6 * float(np.median(mj))
+    print(f"QP law a tick ({size}); one mj_step call: {m_us:.1f} us")
+    for name, times in (("compiled", compiled), ("Python", python)):
+        if not times:
+            print(f"  {name}: not built ({fast.unavailable_reason()})")
+            continue
+        ratio = float(np.median(np.array(times) / np.array(mj)))
+        goal = f"; goal <= {QP_GOAL:g} x: {'met' if ratio <= QP_GOAL else 'not met'}"
+        print(f"  {name}: {1e6 * float(np.median(times)):.1f} us, ratio {ratio:.2f}{goal}")
+    print("  (TSID 1.10: 87.6 us, 4.85 x)")
 
 
 if __name__ == "__main__":

@@ -96,6 +96,32 @@ def test_short_bench_has_the_inverse_dynamics_and_lift_foot_rows(compiled_librar
     assert ag["agree"] and ag["events_equal"] and ag["max_abs_diff"] <= 1e-10
 
 
+def test_short_bench_has_the_qp_rows(compiled_library, short_json):
+    """The QP law a tick, compiled and Python, on the same states in the same rounds as
+    mj_step, beside issue 12's goal of 10 x; the compiled loop under the QP law; and the
+    QP run agrees with Python."""
+    _, r = short_json
+    rounds = {k: np.array(v) for k, v in r["rounds_us"].items()}
+    for row, key in (
+        ("qp_law_us", "compiled_qp_law"),
+        ("python_qp_law_us", "python_qp_law"),
+        ("ours_qp_step_us", "compiled_qp_step"),
+    ):
+        assert len(rounds[key]) == r["rounds"] and r[row] > 0
+        assert r[row] == pytest.approx(np.median(rounds[key]), rel=1e-12)
+    for ratio_key, key in (
+        ("ratio_qp_law_vs_mujoco", "compiled_qp_law"),
+        ("ratio_python_qp_law_vs_mujoco", "python_qp_law"),
+        ("ratio_qp_step_vs_mujoco", "compiled_qp_step"),
+    ):
+        ratio = np.median(rounds[key] / rounds["mujoco_step"])
+        assert r[ratio_key] == pytest.approx(ratio, rel=1e-12), ratio_key
+    assert r["qp_law_goal_ratio"] == 10.0
+    assert r["qp_law_goal_met"] == (r["ratio_qp_law_vs_mujoco"] <= 10.0)
+    ag = r["agreement_qp"]
+    assert ag["agree"] and ag["events_equal"] and ag["max_abs_diff"] <= 1e-10
+
+
 def test_bench_without_the_library_times_python_and_says_so(capsys, monkeypatch, tmp_path):
     monkeypatch.setenv("STANCE_FAST_DIR", str(tmp_path))
     fast._library.cache_clear()
@@ -109,6 +135,8 @@ def test_bench_without_the_library_times_python_and_says_so(capsys, monkeypatch,
     assert r["ours_step_us"] == r["python_step_us"]
     assert "agreement" not in r and "agreement_id" not in r
     assert r["ours_id_step_us"] is None and r["ratio_id_vs_mujoco"] is None
+    assert r["qp_law_us"] is None and r["qp_law_goal_met"] is None
+    assert r["python_qp_law_us"] > 0  # the Python law is timed anyway
     for key in KEYS:
         assert r[key] > 0, key
 
@@ -116,5 +144,6 @@ def test_bench_without_the_library_times_python_and_says_so(capsys, monkeypatch,
 def test_bench_text_report_and_profile(compiled_library, capsys):
     assert main(["bench", "--short", "--profile"]) == 0
     out = capsys.readouterr().out
-    for text in ("(a) our closed-loop step [compiled]", "ratio a/c", "agree", "profile [us]"):
+    texts = ("(a) our closed-loop step [compiled]", "ratio a/c", "agree", "profile [us]")
+    for text in (*texts, "QP law a tick [compiled]", "QP law a tick [Python]"):
         assert text in out, text

@@ -55,13 +55,26 @@ def print_report(r: dict[str, Any]) -> None:
     print(f"  ratio a / MuJoCo's C loop                      {_x(r['ratio_vs_mujoco_nstep'])}")
     print(f"  ratio inverse dynamics / MuJoCo                {_x(r.get('ratio_id_vs_mujoco'))}")
     print(f"  ratio lift-foot / MuJoCo                       {_x(r.get('ratio_lift_vs_mujoco'))}")
+    goal = r.get("qp_law_goal_ratio")
     if r.get("ratio_qp_law_vs_mujoco") is not None:
+        met = "met" if r["qp_law_goal_met"] else "NOT met"
         print(
-            f"  QP law a tick (Python) / MuJoCo                {_x(r['ratio_qp_law_vs_mujoco'])}"
-            f" ({_us(r['qp_law_us'])}; goal <= {r['qp_law_goal_ratio']:g} x)"
+            f"  QP law a tick [compiled] / MuJoCo              {_x(r['ratio_qp_law_vs_mujoco'])}"
+            f" ({_us(r['qp_law_us'])}; goal <= {goal:g} x: {met})"
+        )
+    if r.get("ratio_python_qp_law_vs_mujoco") is not None:
+        print(
+            f"  QP law a tick [Python] / MuJoCo                "
+            f"{_x(r['ratio_python_qp_law_vs_mujoco'])} ({_us(r['python_qp_law_us'])})"
+        )
+    if r.get("ratio_qp_step_vs_mujoco") is not None:
+        print(
+            f"  our step, QP law [compiled] / MuJoCo           {_x(r['ratio_qp_step_vs_mujoco'])}"
+            f" ({_us(r['ours_qp_step_us'])}; the law and its plan: two QPs a tick)"
         )
     print(f"  MuJoCo contacts at the end                     {r['mujoco_contacts']}")
-    for key, law in (("agreement", "paper's law"), ("agreement_id", "inverse dynamics")):
+    laws = (("agreement", "paper's law"), ("agreement_id", "inverse dynamics"))
+    for key, law in (*laws, ("agreement_qp", "QP law")):
         ag = r.get(key)
         if ag is None:
             continue
@@ -95,7 +108,8 @@ def _bench(args: argparse.Namespace) -> int:
         print(json.dumps(r, indent=2))
     else:
         print_report(r)
-    agree = [r[key]["agree"] for key in ("agreement", "agreement_id") if r.get(key)]
+    keys = ("agreement", "agreement_id", "agreement_qp")
+    agree = [r[key]["agree"] for key in keys if r.get(key)]
     return 0 if all(agree) else 1
 
 

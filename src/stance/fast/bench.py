@@ -18,8 +18,12 @@ MuJoCo), medians per step of:
 
 and ``ratio_vs_mujoco`` = a / c, ``ratio_dynamics_vs_pinocchio`` = b / d,
 ``ratio_id_vs_mujoco`` and ``ratio_lift_vs_mujoco`` likewise against (c), and
-``ratio_qp_law_vs_mujoco``: the QP law (Python, proxsuite) a control tick on 100 of the
-run's states against (c), beside issue 12's goal of 10 x (``qp_law_goal_ratio``). The four are
+``ratio_qp_law_vs_mujoco``: the QP law a control tick (compiled: cpp/qp.hpp on proxsuite's
+C++ solver, all ticks in one call) on 100 states of the paper's run under the QP law
+against (c), beside issue 12's goal of 10 x (``qp_law_goal_ratio``, ``qp_law_goal_met``);
+``ratio_python_qp_law_vs_mujoco`` the Python law (stance.control.qp, proxsuite's Python
+binding) on the same states, and ``ratio_qp_step_vs_mujoco`` the whole compiled closed-loop
+step under the QP law (two QPs a tick: the law and its plan, the joint reference). All are
 measured in interleaved rounds; each ratio is the median of the per-round ratios, so a
 machine that gets busier during the run does not favour one side. Extras: both
 implementations when both exist, MuJoCo's own C loop (``mj_step(m, d, nstep)``), our
@@ -27,7 +31,7 @@ dynamics called once per step from Python, and the cold-start wall time of
 ``stance simulate`` (a fresh interpreter: import, run, figures).
 
 Numerical agreement is part of every run: the compiled loop against the Python loop
-(:func:`stance.sim.simulate`), under both laws, and the compiled step against
+(:func:`stance.sim.simulate`), under the three laws, and the compiled step against
 :func:`stance.integrator.step`.
 """
 
@@ -270,12 +274,15 @@ def _rounds(robot: RobotModel, s: Scenario, plan: Plan) -> dict[str, list[float]
         for i in range(n_py):
             integrator.step(robot, Q[i], V[i], T[i], contacts, bg, s.dt)
 
-    qp_law = make_law(make_setup(s.with_overrides(law="qp"), robot))  # Python (proxsuite)
-    qp_rows = np.linspace(0, n - 1, min(n, 100)).astype(int)
+    s_qp = sc.with_overrides(law="qp")  # the QP law at states of its own run
+    qp_log = sim.simulate(s_qp, robot, step="compiled" if compiled else "python").log
+    qp_rows = np.linspace(0, len(qp_log) - 1, min(len(qp_log), 100)).astype(int)
+    Tq, Qq, Vq = qp_log["t"][qp_rows], qp_log["q"][qp_rows], qp_log["v"][qp_rows]
+    qp_law = make_law(make_setup(s_qp, robot))  # Python (proxsuite's binding)
 
     def qp_loop() -> None:
-        for i in qp_rows:
-            qp_law(float(i) * s.dt, Q[i], V[i], contacts)
+        for t, q, v in zip(Tq, Qq, Vq, strict=True):
+            qp_law(float(t), q, v, contacts)
 
     compiled_fns: dict[str, tuple[Callable[[], Any], int]] = {}
     if cm is not None and call is not None:
@@ -283,7 +290,11 @@ def _rounds(robot: RobotModel, s: Scenario, plan: Plan) -> dict[str, list[float]
         c_id, q0_id = compiled_model(s_id, robot), make_setup(s_id, robot).q0
         c_lift, q0_lift = compiled_model(s_lift, robot), make_setup(s_lift, robot).q0
         n_lift = c_lift.setup.n_steps + 1
+        c_qp, c_qp_loop = compiled_model(s_qp, robot), compiled_model(s_qp, robot)
+        q0_qp = make_setup(s_qp, robot).q0
         compiled_fns = {
+            "compiled_qp_law": (lambda: c_qp.qp_replay(Tq, Qq, Vq), len(qp_rows)),
+            "compiled_qp_step": (lambda: c_qp_loop.run(q0_qp), n),
             "compiled_step": (lambda: c.run(q0), n),
             "compiled_id_step": (lambda: c_id.run(q0_id), n),
             "compiled_lift_step": (lambda: c_lift.run(q0_lift), n_lift),
@@ -303,7 +314,7 @@ def _rounds(robot: RobotModel, s: Scenario, plan: Plan) -> dict[str, list[float]
         reset()
         R["mujoco_nstep"].append(_per_step(lambda: mujoco.mj_step(m, d, nstep=n), n))
         R["pinocchio_constraint"].append(_per_step(pin_loop, n))
-        R["qp_law"].append(_per_step(qp_loop, len(qp_rows)))
+        R["python_qp_law"].append(_per_step(qp_loop, len(qp_rows)))
     R["mujoco_contacts"] = [float(d.ncon)]
     return R
 
@@ -314,22 +325,28 @@ _KEYS = (
     "compiled_lift_step",
     "compiled_dynamics",
     "compiled_call",
+    "compiled_qp_law",
+    "compiled_qp_step",
     "python_step",
     "python_dynamics",
     "mujoco_step",
     "mujoco_nstep",
     "pinocchio_constraint",
-    "qp_law",
+    "python_qp_law",
 )
 
 
-QP_GOAL = 10.0  # issue 12's stated goal for the QP law a tick, x mj_step (not met in Python)
+QP_GOAL = 10.0  # issue 12's stated goal for the QP law a tick, x mj_step
 
 
 def _ratio(R: dict[str, list[float]], a: str, b: str) -> float | None:
     if not R[a] or not R[b]:
         return None
     return float(np.median(np.array(R[a]) / np.array(R[b])))
+
+
+def _at_most(ratio: float | None, goal: float) -> bool | None:
+    return None if ratio is None else bool(ratio <= goal)
 
 
 def cold_start() -> dict[str, float | None]:
@@ -387,9 +404,14 @@ def run(
         "ours_id_step_us": _median(R["compiled_id_step"]),
         "ratio_id_vs_mujoco": _ratio(R, "compiled_id_step", "mujoco_step"),
         "ours_lift_step_us": _median(R["compiled_lift_step"]),
-        "qp_law_us": _median(R["qp_law"]),
-        "ratio_qp_law_vs_mujoco": _ratio(R, "qp_law", "mujoco_step"),
+        "qp_law_us": _median(R["compiled_qp_law"]),
+        "ratio_qp_law_vs_mujoco": _ratio(R, "compiled_qp_law", "mujoco_step"),
         "qp_law_goal_ratio": QP_GOAL,
+        "qp_law_goal_met": _at_most(_ratio(R, "compiled_qp_law", "mujoco_step"), QP_GOAL),
+        "python_qp_law_us": _median(R["python_qp_law"]),
+        "ratio_python_qp_law_vs_mujoco": _ratio(R, "python_qp_law", "mujoco_step"),
+        "ours_qp_step_us": _median(R["compiled_qp_step"]),
+        "ratio_qp_step_vs_mujoco": _ratio(R, "compiled_qp_step", "mujoco_step"),
         "ratio_lift_vs_mujoco": _ratio(R, "compiled_lift_step", "mujoco_step"),
         "engine": "compiled" if compiled else "python",
         "compiled_unavailable": compiled_reason(robot, s),
@@ -412,6 +434,7 @@ def run(
         res["agreement"] = agreement(robot, s, plan.agree_duration)
         s_id = s.with_overrides(law="inverse-dynamics")
         res["agreement_id"] = agreement(robot, s_id, plan.agree_duration)
+        res["agreement_qp"] = agreement(robot, s.with_overrides(law="qp"), plan.agree_duration)
     if plan.cold_start and robot_file is None:
         res["cold_start"] = cold_start()
     return res

@@ -1,5 +1,6 @@
 """Build the compiled step: one g++ call on ``stance_fast.cpp`` against the headers that the
-``pin`` (Pinocchio, boost) and ``cmeel-eigen`` wheels ship under ``site-packages/cmeel.prefix``.
+``pin`` (Pinocchio, boost), ``proxsuite`` and ``cmeel-eigen`` wheels ship under
+``site-packages/cmeel.prefix``.
 
 The library goes to ``src/stance/fast/build/`` (ignored by git), or to
 ``$STANCE_FAST_DIR``; its file name carries a tag hashed from the source, the flags
@@ -59,13 +60,17 @@ class BuildResult:
     seconds: float  # compile wall time [s] (0 when not built)
 
 
-def _pinocchio_version() -> str:
+def _version(dist: str) -> str:
     try:
         from importlib.metadata import version
 
-        return version("pin")
+        return version(dist)
     except Exception:  # noqa: BLE001 - any packaging problem: no version in the tag
         return "unknown"
+
+
+def _pinocchio_version() -> str:
+    return _version("pin")
 
 
 def cmeel_include() -> Path | None:
@@ -98,13 +103,14 @@ def flags() -> tuple[str, ...]:
 
 
 def tag() -> str:
-    """Hash of the sources, the flags, the Pinocchio version and, for a native build, the
-    CPU's flags (12 hex digits)."""
+    """Hash of the sources, the flags, the Pinocchio and proxsuite versions (their headers
+    are compiled in) and, for a native build, the CPU's flags (12 hex digits)."""
     h = hashlib.sha256()
     for p in (SOURCE, *HEADERS):
         h.update(p.read_bytes())
     h.update(" ".join(flags()).encode())
     h.update(_pinocchio_version().encode())
+    h.update(_version("proxsuite").encode())
     if native():
         h.update(_cpu_flags().encode())
     return h.hexdigest()[:12]
@@ -134,6 +140,11 @@ def command(out: Path) -> list[str]:
         raise BuildError(
             "Pinocchio/Eigen headers not found under site-packages/cmeel.prefix/include; "
             "valid: pip install 'stance[fast]' (pin and cmeel-eigen)"
+        )
+    if not (inc / "proxsuite" / "proxqp" / "dense" / "dense.hpp").is_file():
+        raise BuildError(
+            f"proxsuite's headers not found under {inc}; valid: pip install proxsuite "
+            "(its wheel ships them, for the compiled QP law)"
         )
     return [cxx, *flags(), f"-I{inc}", f"-I{inc / 'eigen3'}", str(SOURCE), "-o", str(out)]
 

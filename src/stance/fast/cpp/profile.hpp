@@ -93,7 +93,7 @@ namespace sf
     SfLog L{col(1),     col(nq), col(nv), col(nv),    col(nv), col(6 * k), col(2),     col(1),
             col(3),     col(3),  col(3),  col(3),     col(6 * k), col(6 * k), col(6 * k), col(k),
             col(k),     col(n),  col(k),  col(k),     col(4 * k), col(k),   col(1),     col(k),
-            col(6 * k), col(k),  col(k),  col(n)};
+            col(6 * k), col(k),  col(k),  col(n),     col(1),     col(1)};
     std::vector<double> sig(k, 0.0);
     try
     {
