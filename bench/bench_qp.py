@@ -4,8 +4,10 @@ The states are those of the paper's scenario under the QP law (double support, t
 Bioloid); each round times the compiled law (``stance.fast``: cpp/qp.hpp, the operational-
 space command, the dynamics terms, building and solving the QP with proxsuite's C++ dense
 solver, the 200 ticks in one call), the Python law (``QPLaw.__call__``: the same, with
-proxsuite's Python binding) over the same 200 states, and ``mj_step`` on the exported scene
-over as many steps; medians per call and the median of the per-round ratios. Issue 12's
+proxsuite's Python binding) over the same 200 states, and ``mj_step`` over as many steps on
+the exported scene that ``stance bench`` steps (``stance.fast.bench.mujoco_scene``: the
+feet on the floor, the joint torques held at the law's first ones, so that the robot stands
+as in the run; reset each round); medians per call and the median of the per-round ratios. Issue 12's
 goal: at most 10 x ``mj_step``. The yardstick (the project's guide): TSID 1.10 on the same
 robot in double support, 87.6 us a tick, 4.85 x ``mj_step``.
 
@@ -21,9 +23,8 @@ import mujoco
 import numpy as np
 
 from stance import dynamics as dyn
-from stance.engines.mujoco import build_scene
 from stance.fast import library as fast
-from stance.fast.bench import QP_GOAL, compiled_model
+from stance.fast.bench import QP_GOAL, compiled_model, mujoco_scene
 from stance.run.setup import make_law, make_setup
 from stance.scenario import load_scenario
 from stance.sim import simulate
@@ -43,9 +44,7 @@ def main() -> None:
     # the same law compiled (joint limits in the dynamics, which the law does not see, are
     # not compiled: the model is made without them)
     cm = compiled_model(s.with_overrides(joint_limits=False)) if fast.available() else None
-    scene = build_scene(setup.robot.description, s, setup.q0_paper)
-    d = mujoco.MjData(scene.model)
-    mujoco.mj_resetDataKeyframe(scene.model, d, scene.model.key("initial").id)
+    m, d, reset = mujoco_scene(setup.robot, s, run.log["tau"][0])
     compiled, python, mj = [], [], []
     for _ in range(a.rounds):
         if cm is not None:
@@ -56,10 +55,11 @@ def main() -> None:
         for q, v, t in zip(Q, V, T, strict=True):
             law(float(t), q, v, contacts)
         python.append((time.perf_counter() - t0) / len(rows))
+        reset()
         t0 = time.perf_counter()
-        for _ in range(len(rows) * s.mj_substeps):
-            mujoco.mj_step(scene.model, d)
-        mj.append((time.perf_counter() - t0) / (len(rows) * s.mj_substeps))  # one call
+        for _ in range(len(rows)):
+            mujoco.mj_step(m, d)
+        mj.append((time.perf_counter() - t0) / len(rows))  # one call
     prob = law.problem
     assert prob is not None
     size = f"{prob.H.shape[0]} variables, {prob.A.shape[0]} equalities, {prob.C.shape[0]} rows"
