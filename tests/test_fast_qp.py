@@ -3,7 +3,8 @@ by tick: at sampled states of the paper's run under ``--law qp`` (double support
 lift-foot scenario (single support with a swing foot, and the ticks around lift-off and
 touch-down), with settings under which inequalities bind, with the "joint" objective, and
 where every solve fails (the fallback). Accelerations, wrenches and torques to 1e-9 of
-their scale (measured: 6e-13 at most; both sides run proxsuite's same C++ solver from the
+their scale (measured: 7e-13 at most where the QP solves, 2e-12 on the fallback's torques,
+an SVD of the KKT system on each side; both sides run proxsuite's same C++ solver from the
 same first problem, so they take the same path, and what differs is the rounding of the
 inputs; the bar leaves room for a path one iteration apart, which stops within proxsuite's
 eps_abs of 1e-10 on the residuals). The contact wrenches are compared, not the internal
