@@ -76,7 +76,11 @@ class WalkReferences:
             Ms, Mc = data.oMf[ids.sole_frame], data.oMf[ids.contact_frame]
             self.tip[f] = Ms.rotation.T @ (Mc.translation - Ms.translation)
         self.detour = {i: self._detour(s) for i, s in enumerate(steps)}
-        n = int(np.ceil(t_end / T)) + 1
+        # two samples past the end, so that the central differences of the references at
+        # t_end (relative, world_foot: t_end + FD) stay inside the planned CoM (a clamped
+        # CoM there made its acceleration spike on the last row); the preview control is
+        # causal and holds the reference past its end, so the samples before are unchanged
+        n = int(np.ceil(t_end / T)) + 3
         self.times = np.arange(n) * T
         zmp = np.array([self.zmp_reference(t) for t in self.times])
         gains = preview_gains(T, c0[2] - floor_z, preview)
