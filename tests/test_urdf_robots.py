@@ -91,18 +91,24 @@ def _simulate_cli(tmp_path: Path, *args: str) -> tuple[dict, np.lib.npyio.NpzFil
     return summary, np.load(out / "log.npz")
 
 
-# issue 12: add "qp" here when --law qp lands (the issue's must-show runs both laws)
-@pytest.mark.parametrize("law", ["inverse-dynamics"])
-@pytest.mark.parametrize("engine", ["stance", "mujoco"])
-def test_talos_moves_its_torso_over_the_left_foot(tmp_path, talos, engine, law):
-    """``stance simulate --robot talos.toml --toward left``: completes, ZMP inside,
-    contacts feasible, every torque within the URDF's effort limit."""
+@pytest.mark.parametrize(
+    "law, engine, side",
+    [(law, engine, "left") for law in ("inverse-dynamics", "qp") for engine in ("stance", "mujoco")]
+    + [(law, "stance", "right") for law in ("inverse-dynamics", "qp")],
+)
+def test_talos_moves_its_torso_over_a_foot(tmp_path, talos, engine, law, side):
+    """``stance simulate --robot talos.toml --toward left|right`` under both laws:
+    completes, ZMP inside (measured 35.5 mm left, 40.0 mm right), contacts feasible, every
+    torque within the URDF's effort limit. Toward the right foot, the paper's reference
+    foot, MuJoCo diverges (0.44 s inverse dynamics, 0.75 s QP: the ankles roll on its soft
+    contacts under the paper's gains 900/60; README, "Any humanoid from its URDF")."""
     s, log = _simulate_cli(
-        tmp_path, "--robot", str(TALOS), "--toward", "left", "--law", law, "--engine", engine
+        tmp_path, "--robot", str(TALOS), "--toward", side, "--law", law, "--engine", engine
     )
     assert s["completed"] and s["zmp_inside_support"] and s["contacts_feasible"], s["failure"]
     assert s["zmp_min_margin_m"] > 0.02
-    assert s["trajectory"]["dy"] == pytest.approx(0.0866, abs=1e-3)  # to the left sole
+    sign = 1.0 if side == "left" else -1.0
+    assert 0.08 < sign * s["trajectory"]["dy"] < 0.09  # to that sole (86.6 / 83.4 mm)
     tau = np.abs(log["tau"][:, 6:]).max(axis=0)
     assert np.all(tau <= talos.effort), talos.joint_names[int(np.argmax(tau / talos.effort))]
     assert s["initial_posture"] == "the robot's: SRDF reference 'half_sitting'"
