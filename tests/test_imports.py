@@ -133,3 +133,14 @@ def test_module_size(name):
     path = _modules()[name]
     lines = len(path.read_text().splitlines())
     assert lines <= MAX_LINES, f"{path.relative_to(SRC)}: {lines} lines (at most {MAX_LINES})"
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted([*(PACKAGE / "fast" / "cpp").glob("*.h*"), *(PACKAGE / "fast").glob("*.cpp")]),
+    ids=lambda p: p.name,
+)
+def test_compiled_source_size(path):
+    """The compiled library's sources are modules too (one concept a file)."""
+    lines = len(path.read_text().splitlines())
+    assert lines <= MAX_LINES, f"{path.relative_to(SRC)}: {lines} lines (at most {MAX_LINES})"

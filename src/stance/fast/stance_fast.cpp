@@ -206,7 +206,7 @@ int sf_step(void * h, const double * q, const double * v, const double * tau, do
   if (d.stopping()) // a joint reached a limit: the inelastic stop (stance.joint_limits.stop)
   {
     Vec lam(m);
-    const int sst = d.stop(s.wqn, s.wvn, lam);
+    const int sst = sf::joint_stop(d, s.wqn, s.wvn, lam);
     if (sst != sf::OK)
       return sst;
     if (out != nullptr)
@@ -229,7 +229,7 @@ int sf_impact(void * h, const double * q, const double * v, double * v_plus, dou
   s.wq = Eigen::Map<const Vec>(q, s.nq);
   s.wv = Eigen::Map<const Vec>(v, s.nv);
   Vec lam(s.dyn.m);
-  const int st = s.dyn.impact(s.wq, s.wv, s.wvn, lam);
+  const int st = sf::impact(s.dyn, s.wq, s.wv, s.wvn, lam);
   if (st != sf::OK)
     return st;
   Eigen::Map<Vec>(v_plus, s.nv) = s.wvn;

@@ -46,7 +46,7 @@ from typing import Any
 
 from stance.hardware.emulator import AxBusModel, Fault, GoalRecord
 from stance.hardware.servo_map import ServoMap
-from stance.model.description import load_description
+from stance.hardware.session import servo_description
 
 
 def _nonblocking(fd: int) -> None:
@@ -392,7 +392,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Serve until Ctrl-C (or a ``stop`` request with ``--control``)."""
-    desc = load_description(args.robot)
+    desc = servo_description(args.robot)
     smap = ServoMap.from_description(desc)
     assert desc.servo_bus is not None
     volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage

@@ -24,9 +24,24 @@ EXIT_CODES = (
 )
 
 
+def servo_description(path) -> RobotDescription:
+    """The robot file of a robot with servos: a GRyMA table with its servo map. A robot file
+    that points to a URDF has none, and says so in one line."""
+    from stance.model.build import load_robot
+
+    info = load_robot(path)
+    if not isinstance(info, RobotDescription):
+        raise DescriptionError(
+            f"{path}: robot.urdf: a URDF robot file has no servo map; the servo "
+            "commands (robot play, emulate, scan, ...) need a GRyMA robot file with "
+            "[servo_bus] and [[servo]] tables (valid: e.g. the shipped robots/bioloid.toml)"
+        )
+    return load_description(path)
+
+
 def robot(args: argparse.Namespace) -> tuple[RobotDescription, ServoMap]:
     """The robot file and its servo map; its baud rate must be one the SDK can set."""
-    desc = load_description(args.robot)
+    desc = servo_description(args.robot)
     smap = ServoMap.from_description(desc)
     if smap.baudrate not in o.p.SDK_BAUDRATES:
         raise DescriptionError(

@@ -426,66 +426,6 @@ namespace sf
       return false;
     }
 
-    // stance.joint_limits.stop at (q, v) = the state after a step with arrivals: they are
-    // held from now on, and v is projected onto {Jc v = 0, v_j = 0 (held)} in the metric of
-    // H; the contacts' impulses (m,) [N s], contact order. Leaves data at (q, v).
-    int stop(const Vec & q, Vec & v, Vec & impulse)
-    {
-      for (int j = 0; j < nv - 6; ++j)
-        if (arriving[j] != 0)
-        {
-          held[j] = arriving[j];
-          arriving[j] = 0;
-        }
-      resize_rows();
-      terms(q, v);
-      if (!factorise(data.M)) // H alone: an impulse sees no damping
-        return H_NOT_PD;
-      Y.col(0).setZero();
-      Y.middleCols(1, m) = Jc.transpose();
-      held_columns();
-      Uiv(Y);
-      DiZ = Dinv.asDiagonal() * Y;
-      S.noalias() = Y.rightCols(M).transpose() * DiZ.rightCols(M);
-      Vec rhs(M);
-      rhs.head(m) = -vc;
-      for (int i = 0; i < (int)hidx.size(); ++i)
-        rhs[m + i] = -v[6 + hidx[i]];
-      llt_S.compute(S);
-      Vec lam = llt_S.info() == Eigen::Success
-                  ? Vec(llt_S.solve(rhs))
-                  : Vec(S.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(rhs));
-      if (!lam.allFinite())
-        return NONFINITE_ACC;
-      Vec dv = DiZ.rightCols(M) * lam;
-      Utiv(dv);
-      v += dv;
-      impulse = lam.head(m);
-      return OK;
-    }
-
-    // stance.engines.native.impact on the active feet at (q, v): the velocity projected
-    // onto Jc v+ = 0 in the metric of H, v+ = v + H^-1 Jc^T Lambda, and the impulses
-    // Lambda = -(Jc H^-1 Jc^T)^-1 Jc v (m,) [N s], floor on foot, in contact order.
-    int impact(const Vec & q, const Vec & v, Vec & v_plus, Vec & impulse)
-    {
-      terms(q, v);
-      if (!factorise(data.M)) // H alone: an impulse sees no damping
-        return H_NOT_PD;
-      Y.middleCols(1, m) = Jc.transpose();
-      Uiv(Y);
-      DiZ = Dinv.asDiagonal() * Y;
-      const Mat Sc = Y.middleCols(1, m).transpose() * DiZ.middleCols(1, m);
-      Eigen::LLT<Mat> llt(Sc);
-      if (llt.info() != Eigen::Success)
-        return NONFINITE_ACC;
-      impulse = llt.solve(-vc);
-      Vec dv = DiZ.middleCols(1, m) * impulse;
-      Utiv(dv);
-      v_plus = v + dv;
-      return OK;
-    }
-
     // ContactSet.from_state(..., floor_z): where foot i is welded when it touches down at
     // q, its contact frame put on the floor plane, flat, with its x, y and yaw.
     pin::SE3 placed(int i, const Vec & q, double floor_z)

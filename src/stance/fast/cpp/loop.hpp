@@ -14,6 +14,7 @@
 
 #include "controller.hpp"
 #include "dynamics.hpp"
+#include "impulses.hpp"
 #include "laws.hpp"
 #include "model.hpp"
 #include "qp.hpp"
@@ -188,7 +189,7 @@ namespace sf
       if (!landing.empty())
       {
         Vec v_plus(nv), lam(dyn.m);
-        const int st = dyn.impact(q, v, v_plus, lam);
+        const int st = impact(dyn, q, v, v_plus, lam);
         if (st != OK)
           return st;
         v = v_plus;
@@ -424,7 +425,7 @@ namespace sf
         if (dyn.stopping()) // a joint reached a limit: the inelastic stop, logged at row s + 1
         {
           Vec lam(dyn.m);
-          const int sst = dyn.stop(q_next, v_next, lam);
+          const int sst = joint_stop(dyn, q_next, v_next, lam);
           if (sst != OK)
           {
             res.status = sst;
