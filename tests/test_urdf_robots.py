@@ -211,7 +211,9 @@ def test_bench_times_talos_against_mujoco(compiled_library):
     assert r["ratio_vs_mujoco"] > 0 and r["agreement"]["agree"]
 
 
-@pytest.mark.parametrize("command", [["robot", "emulate"], ["robot", "scan", "--port", "/dev/null"]])
+@pytest.mark.parametrize(
+    "command", [["robot", "emulate"], ["robot", "scan", "--port", "/dev/null"]]
+)
 def test_servo_commands_say_a_urdf_robot_has_no_servo_map(capsys, command):
     """The hardware path needs a servo map (a GRyMA robot file's [servo_bus], [[servo]]): a
     URDF robot file is refused in one line that says so, before any port is opened."""
