@@ -187,7 +187,7 @@ def test_signal_during_play_runs_the_stop_policy(
         sig,
         BEFORE_PLAY + 10,
     )  # fmt: skip
-    assert rc == 130, err
+    assert rc == 128 + int(sig), err  # the one contract: 130, 143, 129
     assert re.search(rf"interrupted \({name}\) after \d+ rows; stopped with {policy[:5]}", err)
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1
     records = emulator.goal_records()

@@ -4,8 +4,8 @@ Exit codes, for every robot command (``session.EXIT_CODES``): 0 done; 1 the
 run failed (a servo fault or an unfit servo, a servo that does not answer,
 the bus too slow); 2 the input or the command line is wrong (robot file,
 trajectory, pose or motion file, an option, a port that does not exist);
-130 interrupted (Ctrl-C, SIGTERM, SIGHUP during a motion: the stop policy
-runs and the log is written).
+130 interrupted (Ctrl-C), 143 terminated (SIGTERM), 129 hung up (SIGHUP)
+during a motion: the stop policy runs and the log is written.
 
 The commands themselves: :mod:`~stance.hardware.commands` (scan, pose, check,
 relax, return-delay, emulate), :mod:`~stance.hardware.play_cli` (play, goto),

@@ -20,7 +20,8 @@ EXIT_CODES = (
     "exit codes: 0 done; 1 the run failed (a servo fault or unfit servo, a servo that does not "
     "answer, the bus too slow); 2 the input or the command line is wrong (robot file, "
     "trajectory, pose or motion file, an option, a port that does not exist); 130 interrupted "
-    "(Ctrl-C, SIGTERM, SIGHUP: the stop policy runs and the log is written)"
+    "(Ctrl-C), 143 terminated (SIGTERM), 129 hung up (SIGHUP): the stop policy runs and the "
+    "log is written"
 )
 
 

@@ -73,13 +73,14 @@ def parse_on_stop(text: str) -> StopPolicy:
 
 
 class Interrupted(HardwareError):
-    """Ctrl-C, SIGTERM or SIGHUP during a motion."""
-
-    exit_code = 130
+    """Ctrl-C, SIGTERM or SIGHUP during a motion; exits 128 + the signal's number, as every
+    command does (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP)."""
 
     def __init__(self, signame: str, message: str):
         super().__init__(message)
         self.signame = signame
+        sig = getattr(signal, signame, signal.SIGINT)
+        self.exit_code = 128 + int(sig)
 
 
 class SignalFlag:
