@@ -42,6 +42,8 @@ CSV_CASES = [
     ("bom-only", b"\xef\xbb\xbf", r"empty file"),
     ("binary", b"time,\x00\xff\xfe\n", r"line 1, character 7: byte 0xFF is not UTF-8"),
     ("utf16", "time,a\n".encode("utf-16"), r"line 1, character 1: byte 0xFF is not UTF-8"),
+    # after a byte-order mark the file's own position (utf-8-sig's was 3 bytes off)
+    ("bom-then-bad", b"\xef\xbb\xbftime,a\nZ\xa5\n", r"line 2, character 2: byte 0xA5 is not"),
     ("first-column", b"t,a\n0,1\n", r"line 1: first column is 't'; valid: 'time'"),
     ("missing-columns", b"time,r_knee\n0,0\n", r"line 1: missing column\(s\) r_hip_yaw"),
     ("unknown-column", (rows().strip() + ",knee\n").encode(), r"unknown column\(s\) knee"),

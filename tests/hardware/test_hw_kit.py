@@ -91,6 +91,10 @@ def test_goto_refuses_an_unknown_pose_and_a_speed_above_the_cap(capsys, emulator
         ("[other]\n", r"other: unknown table \(valid: robot, poses\)"),
         ("[poses\n", r"not valid TOML"),
         (b"\xff\xfe".decode("latin-1"), r"not valid TOML|not UTF-8"),
+        (
+            "\ufeff".encode().decode("latin-1") + "[poses.a]\nr_knee = '\xa5'\n",
+            r"line 2, character 11: byte 0xA5 is not UTF-8",
+        ),
     ],
 )
 def test_bad_pose_files(tmp_path, smap, text: str, match: str) -> None:

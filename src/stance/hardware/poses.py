@@ -30,6 +30,7 @@ import numpy as np
 
 from stance.errors import PoseFileError
 from stance.hardware.servo_map import ServoMap
+from stance.hardware.trajectory_file import text_position
 
 MAX_POSE_FILE_BYTES = 1 << 20
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]{0,63}")
@@ -49,8 +50,10 @@ def _parse(src: str) -> dict[str, object]:
         raise PoseFileError(f"{src}: no such pose file (stance robot teach writes one)") from None
     except OSError as exc:
         raise PoseFileError(f"{src}: cannot read it ({exc.strerror})") from None
-    except UnicodeDecodeError as exc:
-        raise PoseFileError(f"{src}: byte {exc.start} is not UTF-8 text (valid: TOML)") from None
+    except UnicodeDecodeError:
+        bad = text_position(Path(src).read_bytes())
+        where = f"{bad[0]}: byte 0x{Path(src).read_bytes()[bad[1]]:02X}" if bad else "a byte"
+        raise PoseFileError(f"{src}: {where} is not UTF-8 text (valid: TOML)") from None
     except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise PoseFileError(f"{src}: not valid TOML: {exc}") from None
 

@@ -20,6 +20,7 @@ increasing time); whether a motion is safe to play is
 
 from __future__ import annotations
 
+import codecs
 import os
 import re
 import stat
@@ -89,17 +90,31 @@ def _read(src: str) -> bytes:
         raise TrajectoryFileError(f"{src}: cannot read it ({exc.strerror})") from None
 
 
-def _decode(src: str, data: bytes) -> str:
+def text_position(data: bytes) -> tuple[str, int] | None:
+    """The UTF-8 text of ``data`` (a byte-order mark dropped), or the first byte that is not
+    UTF-8 as (\"line L, character C\", its offset). The offset is the file's own: Python's
+    utf-8-sig decoder reports positions 3 bytes off for some inputs, so the mark is taken
+    off by hand and the rest decoded as plain UTF-8."""
+    skip = len(codecs.BOM_UTF8) if data.startswith(codecs.BOM_UTF8) else 0
     try:
-        return data.decode("utf-8-sig")
+        data[skip:].decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = data.count(b"\n", 0, exc.start) + 1
-        column = exc.start - (data.rfind(b"\n", 0, exc.start) + 1) + 1
+        at = skip + exc.start
+        line = data.count(b"\n", 0, at) + 1
+        column = at - (data.rfind(b"\n", 0, at) + 1) + 1
+        return f"line {line}, character {column}", at
+    return None
+
+
+def _decode(src: str, data: bytes) -> str:
+    bad = text_position(data)
+    if bad is not None:
         raise _fail(
             src,
-            f"line {line}, character {column}",
-            f"byte 0x{data[exc.start]:02X} is not UTF-8 text (valid: a plain-text CSV)",
+            bad[0],
+            f"byte 0x{data[bad[1]]:02X} is not UTF-8 text (valid: a plain-text CSV)",
         ) from None
+    return data.decode("utf-8-sig")
 
 
 def _header(path: str, line_no: int, line: str, joint_names: Sequence[str]) -> list[int]:
