@@ -41,10 +41,16 @@ def assert_walked(run, steps: int) -> None:
 def forward(tmp_path_factory) -> Path:
     """The command's default walk on the servos in MuJoCo, their goals at 200 Hz (the bus
     rate): 20 steps of 0.055 m every 0.5 s."""
+    import contextlib
+    import io
+
     out = tmp_path_factory.mktemp("walk") / "forward"
     args = ["walk", "--engine", "mujoco", "--actuation", "servo", "--control-dt", "0.005"]
-    rc = main([*args, "--quiet", "--out", str(out)])
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        rc = main([*args, "--quiet", "--out", str(out)])
     assert rc == 0
+    (out.parent / "stdout.txt").write_text(printed.getvalue())
     return out
 
 
@@ -58,6 +64,7 @@ def test_twenty_steps_forward_on_the_servos_in_mujoco_at_a_tenth_of_a_metre_a_se
     assert max(m["foot_slip_max_m_per_step"]) < 0.005
     for name in ("summary.json", "log.npz", "joint_trajectory.csv", "footprints.png", "gait.png"):
         assert (forward / name).is_file(), name
+    assert f"see it in 3-D: stance view {forward}" in (forward.parent / "stdout.txt").read_text()
 
 
 def test_ten_steps_sideways_on_the_servos(tmp_path):
