@@ -21,6 +21,8 @@ import pinocchio as pin
 from stance.model.build import RobotModel
 from stance.rotations import J_theta, J_theta_dot, J_theta_inv, matrix_to_rpy, rpy_to_matrix
 
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
 
 def J_nu(rpy: np.ndarray) -> np.ndarray:
     """``nu_b = J_nu @ (rpy_dot, d_dot)``, nu_b = (omega, v) body twist, angular first.  (6, 6)"""
@@ -122,25 +124,55 @@ def foot_jacobian_drift(
     ``J_theta^-1 (omega_dot - Jdot_theta rpy_dot)``. Order (linear, rpy).
     Returns (pose, x_dot (6,), J_a (6, n_leg), drift (6,)).
     """
+    m = feet_motion(robot, q, v, (foot,))[foot]
+    return m.pose, m.xdot, m.Ja, m.drift
+
+
+@dataclass(frozen=True)
+class FootMotion:
+    """What :func:`foot_jacobian_drift` gives for one foot, and ``J_theta^-1`` at its rpy."""
+
+    pose: FootPose
+    xdot: np.ndarray  # (p_dot, rpy_dot) (6,)
+    Ja: np.ndarray  # (6, n_leg)
+    drift: np.ndarray  # Jdot_a qdot_leg (6,)
+    Einv: np.ndarray  # J_theta(pose.rpy)^-1 (3, 3)
+
+
+def feet_motion(
+    robot: RobotModel, q: np.ndarray, v: np.ndarray, feet
+) -> dict[str, FootMotion]:
+    """:func:`foot_jacobian_drift` of several feet from one pass of the kinematics (the
+    relative state's placements, velocities, accelerations at a = 0 and Jacobians)."""
     q_rel, v_rel = _relative_state(robot, q, v)
     model, data = robot.model, robot.data
-    ids = robot.feet[foot]
-    a0 = np.zeros(model.nv)
-    pin.forwardKinematics(model, data, q_rel, v_rel, a0)
-    pin.computeJointJacobians(model, data, q_rel)
+    pin.forwardKinematics(model, data, q_rel, v_rel, np.zeros(model.nv))
+    pin.computeJointJacobians(model, data)
     pin.updateFramePlacements(model, data)
-    M = data.oMf[ids.contact_frame]
-    J = pin.getFrameJacobian(model, data, ids.contact_frame, pin.LOCAL_WORLD_ALIGNED)[:, ids.leg_v]
-    twist = pin.getFrameVelocity(model, data, ids.contact_frame, pin.LOCAL_WORLD_ALIGNED)
-    acc = pin.getFrameClassicalAcceleration(model, data, ids.contact_frame, pin.LOCAL_WORLD_ALIGNED)
-    rpy = matrix_to_rpy(M.rotation)
-    Einv = J_theta_inv(rpy)
-    rpy_dot = Einv @ twist.angular
-    Ja = np.vstack([J[:3], Einv @ J[3:]])
-    drift = np.concatenate([acc.linear, Einv @ (acc.angular - J_theta_dot(rpy, rpy_dot) @ rpy_dot)])
-    xdot = np.concatenate([twist.linear, rpy_dot])
-    pose = FootPose(M.translation.copy(), rpy, M.rotation.copy())
-    return pose, xdot, Ja, drift
+    out = {}
+    for foot in feet:
+        ids = robot.feet[foot]
+        fid = ids.contact_frame
+        M = data.oMf[fid]
+        J = pin.getFrameJacobian(model, data, fid, LWA)[:, ids.leg_v]
+        twist = pin.getFrameVelocity(model, data, fid, LWA)
+        acc = pin.getFrameClassicalAcceleration(model, data, fid, LWA)
+        R = M.rotation
+        rpy = matrix_to_rpy(R)
+        Einv = J_theta_inv(rpy)
+        rpy_dot = Einv @ twist.angular
+        Ja = np.empty_like(J)
+        Ja[:3] = J[:3]
+        Ja[3:] = Einv @ J[3:]
+        drift = np.empty(6)
+        drift[:3] = acc.linear
+        drift[3:] = Einv @ (acc.angular - J_theta_dot(rpy, rpy_dot) @ rpy_dot)
+        xdot = np.empty(6)
+        xdot[:3] = twist.linear
+        xdot[3:] = rpy_dot
+        pose = FootPose(M.translation.copy(), rpy, R.copy())
+        out[foot] = FootMotion(pose, xdot, Ja, drift, Einv)
+    return out
 
 
 def contact_placements(robot: RobotModel, q: np.ndarray) -> dict[str, pin.SE3]:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stance.kinematics import foot_jacobian_drift, foot_pose
+from stance.kinematics import FootMotion, feet_motion, foot_pose
 from stance.model.build import RobotModel
 from stance.rotations import J_theta, J_theta_dot, J_theta_inv
 from stance.trajectory import TorsoTrajectory
@@ -80,6 +80,7 @@ def transfer_acceleration(
     pose_to,
     xdot_from: np.ndarray,
     xdot_to_rpy: np.ndarray | None = None,
+    E_to_inv: np.ndarray | None = None,
 ) -> np.ndarray:
     """Move a pose acceleration (p_ddot, rpy_ddot) from one contact point to another
     rigidly attached one: Featherstone's spatial translation, in classical form.
@@ -87,17 +88,27 @@ def transfer_acceleration(
     With omega and omega_dot the angular velocity/acceleration of the (rigid) pair
     relative to the torso and r = p_to - p_from: ``a_to = a_from + omega_dot x r +
     omega x (omega x r)``, and the same omega, omega_dot mapped to the target's RPY rates.
+    ``E_to_inv``: ``J_theta(pose_to.rpy)^-1`` where the caller has it already.
     """
     E_from = J_theta(pose_from.rpy)
     rpy_dot_from = xdot_from[3:]
     omega = E_from @ rpy_dot_from
     omega_dot = E_from @ u_x[3:] + J_theta_dot(pose_from.rpy, rpy_dot_from) @ rpy_dot_from
     r = pose_to.position - pose_from.position
-    a_to = u_x[:3] + np.cross(omega_dot, r) + np.cross(omega, np.cross(omega, r))
-    E_to_inv = J_theta_inv(pose_to.rpy)
+    a_to = u_x[:3] + _cross(omega_dot, r) + _cross(omega, _cross(omega, r))
+    E_to_inv = J_theta_inv(pose_to.rpy) if E_to_inv is None else E_to_inv
     rpy_dot_to = E_to_inv @ omega if xdot_to_rpy is None else xdot_to_rpy
     rpy_ddot_to = E_to_inv @ (omega_dot - J_theta_dot(pose_to.rpy, rpy_dot_to) @ rpy_dot_to)
-    return np.concatenate([a_to, rpy_ddot_to])
+    out = np.empty(6)
+    out[:3], out[3:] = a_to, rpy_ddot_to
+    return out
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors, the same operations without its overhead."""
+    a0, a1, a2 = a.tolist()
+    b0, b1, b2 = b.tolist()
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 class OperationalSpaceController:
@@ -144,6 +155,7 @@ class OperationalSpaceController:
         self.transfer = transfer
         self.foot_trajectories = dict(feet or {})
         self.references = references  # world references (a walk's) replace the formula
+        self._torso_memo: tuple = (None, None, None)  # (trajectory, t, its evaluate(t))
         self.feet = [reference_foot] + [f for f in robot.feet if f != reference_foot]
         start = isinstance(rpy_target, str) and rpy_target == "start"
         rpy_t = np.zeros(3) if rpy_target is None or start else np.asarray(rpy_target, float)
@@ -161,16 +173,24 @@ class OperationalSpaceController:
         """Desired pose, velocity, acceleration of ``foot`` relative to the torso. (6,) each"""
         if self.references is not None:
             return self.references.relative(foot, t)
-        s, sd, sdd = self.trajectory.evaluate(t)
+        s, sd, sdd = self._torso_displacement(t)
         own = self.foot_trajectories.get(foot)
         if own is None:
             return self.x0[foot] - s, -sd, -sdd
         f, fd, fdd = own.evaluate(t)
         return self.x0[foot] + f - s, fd - sd, fdd - sdd
 
-    def _leg(self, q, v, foot, u_x_given=None, t=0.0):
+    def _torso_displacement(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``trajectory.evaluate(t)``, kept for the last t (every foot asks at each tick)."""
+        traj, t_memo, value = self._torso_memo
+        if traj is not self.trajectory or t_memo != t:
+            value = self.trajectory.evaluate(t)
+            self._torso_memo = (self.trajectory, t, value)
+        return value
+
+    def _leg(self, q, v, foot, motion: FootMotion, u_x_given=None, t=0.0) -> FootCommand:
         g = self.gains
-        pose, xdot, Ja, drift = foot_jacobian_drift(self.robot, q, v, foot)
+        pose, xdot, Ja, drift = motion.pose, motion.xdot, motion.Ja, motion.drift
         x = pose.vector
         x_d, xd_d, xdd_d = self.foot_reference(foot, t)
         e = x - x_d
@@ -182,7 +202,7 @@ class OperationalSpaceController:
         u_q = Jinv @ (u_x - drift)
         if self.limit_dt is not None:
             u_q = self._respect_limits(q, v, foot, Ja, u_x - drift, u_q)
-        return pose, xdot, Ja, drift, FootCommand(x, x_d, e, u_x, u_q, smin, lam2, Ja, drift)
+        return FootCommand(x, x_d, e, u_x, u_q, smin, lam2, Ja, drift)
 
     def _respect_limits(self, q, v, foot, Ja, rhs, u_q):
         """Joint accelerations that keep the leg inside its limits over one step ``limit_dt``.
@@ -221,20 +241,21 @@ class OperationalSpaceController:
         u = np.zeros(robot.n_joints)
         on = self.feet if active is None else [f for f in self.feet if f in active]
         ref = self.reference_foot if self.reference_foot in on else on[0]
-        pose_r, xdot_r, Ja_r, drift_r, cmd_r = self._leg(q, v, ref, t=t)
+        motion = feet_motion(robot, q, v, self.feet)  # one pass of the kinematics
+        m_r = motion[ref]
+        cmd_r = self._leg(q, v, ref, m_r, t=t)
         feet = {ref: cmd_r}
         u[robot.feet[ref].leg_v - 6] = cmd_r.u_q
         for f in self.feet:
             if f == ref:
                 continue
             if self.transfer == "direct" or f not in on:
-                *_, cmd = self._leg(q, v, f, t=t)
+                cmd = self._leg(q, v, f, motion[f], t=t)
             else:
-                u_src = cmd_r.u_x if self.transfer == "commanded" else Ja_r @ cmd_r.u_q + drift_r
-                pose_f = foot_pose(robot, q, f)
-                xdot_f_rpy = None
-                u_x_f = transfer_acceleration(u_src, pose_r, pose_f, xdot_r, xdot_f_rpy)
-                *_, cmd = self._leg(q, v, f, u_x_given=u_x_f, t=t)
+                u_src = cmd_r.u_x if self.transfer == "commanded" else m_r.Ja @ cmd_r.u_q + m_r.drift
+                m_f = motion[f]
+                u_x_f = transfer_acceleration(u_src, m_r.pose, m_f.pose, m_r.xdot, None, m_f.Einv)
+                cmd = self._leg(q, v, f, m_f, u_x_given=u_x_f, t=t)
             feet[f] = cmd
             u[robot.feet[f].leg_v - 6] = cmd.u_q
         j = self.other_joints
