@@ -139,9 +139,7 @@ class FootMotion:
     Einv: np.ndarray  # J_theta(pose.rpy)^-1 (3, 3)
 
 
-def feet_motion(
-    robot: RobotModel, q: np.ndarray, v: np.ndarray, feet
-) -> dict[str, FootMotion]:
+def feet_motion(robot: RobotModel, q: np.ndarray, v: np.ndarray, feet) -> dict[str, FootMotion]:
     """:func:`foot_jacobian_drift` of several feet from one pass of the kinematics (the
     relative state's placements, velocities, accelerations at a = 0 and Jacobians)."""
     q_rel, v_rel = _relative_state(robot, q, v)

@@ -252,7 +252,9 @@ class OperationalSpaceController:
             if self.transfer == "direct" or f not in on:
                 cmd = self._leg(q, v, f, motion[f], t=t)
             else:
-                u_src = cmd_r.u_x if self.transfer == "commanded" else m_r.Ja @ cmd_r.u_q + m_r.drift
+                u_src = (
+                    cmd_r.u_x if self.transfer == "commanded" else m_r.Ja @ cmd_r.u_q + m_r.drift
+                )
                 m_f = motion[f]
                 u_x_f = transfer_acceleration(u_src, m_r.pose, m_f.pose, m_r.xdot, None, m_f.Einv)
                 cmd = self._leg(q, v, f, m_f, u_x_given=u_x_f, t=t)

@@ -138,6 +138,9 @@ class QPLaw:
         self.problem: Problem | None = None
         self._qp: Any = None  # proxsuite's dense QP, kept between ticks (warm start)
         self._shape: tuple[int, int, int] | None = None
+        self._legs = np.concatenate([robot.feet[f].leg_v for f in robot.feet])
+        self._cones: tuple[Any, dict[str, np.ndarray]] = (None, {})  # (settings, U per foot)
+        self._a0 = np.zeros(robot.nv)
 
     # ------------------------------------------------------------------------ the tick
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, contacts: dyn.ContactSet):
@@ -173,33 +176,28 @@ class QPLaw:
         return None if np.all(alpha == alpha[0]) and alpha[0] > 0 else alpha
 
     # ----------------------------------------------------------------------- the QP
+    # Every term below reads robot.data as :func:`stance.dynamics.contact_terms` leaves it:
+    # the placements, velocities, accelerations at a = 0 and joint Jacobians at (q, v), one
+    # pass of the kinematics a tick.
     def _build(self, q, v, cmd, terms, ct, contacts, G, N, f0, alpha) -> Problem:
         robot, st, w = self.robot, self.settings, self.settings.weights
         nv, nz = robot.nv, N.shape[1]
         nx = nv + nz
+        rows, lo, hi = self._inequalities(q, v, terms, ct, contacts, G, N, f0, alpha)
         Hq = np.zeros((nx, nx))
         gq = np.zeros(nx)
-
-        def task(cols, J, target, weight) -> None:
-            """Add sum weight_i ((J a)_i - target_i)^2 over the columns ``cols`` of a."""
-            M = np.zeros((J.shape[0], nx))
-            M[:, cols] = J
-            W = np.broadcast_to(np.asarray(weight, dtype=float), (J.shape[0],))
-            Hq[:] += M.T @ (W[:, None] * M)
-            gq[:] -= M.T @ (W * target)
-
+        tasks = _Tasks(Hq, gq)
         if st.objective == "joint":
-            task(np.arange(6, nv), np.eye(nv - 6), cmd.u, 1.0)
+            tasks.diagonal(np.arange(6, nv), cmd.u, 1.0)
         else:
-            self._tasks(task, q, v, cmd, contacts, self._t)
-        Hq[nv:, nv:] += w.internal_forces * np.eye(nz)
-        Hq[:nv, :nv] += 1e-12 * np.eye(nv)
+            self._tasks(tasks, q, v, cmd, contacts, self._t)
+        tasks.add_diagonal(nv, nx, w.internal_forces)
+        tasks.add_diagonal(0, nv, 1e-12)
         k = len(contacts.feet)
         kp, kd = self.gains.tiled(k)
         A = np.zeros((6 * k, nx))
         A[:, :nv] = ct.Jc
         b = -(kd * ct.vc + kp * ct.ec) - ct.drift
-        rows, lo, hi = self._inequalities(q, v, terms, ct, contacts, G, N, f0, alpha)
         lb, ub = np.full(nx, -np.inf), np.full(nx, np.inf)
         lb[6:nv], ub[6:nv] = joint_bounds(
             q[7:],
@@ -212,32 +210,32 @@ class QPLaw:
         )
         return Problem(Hq, gq, A, b, rows, lo, hi, lb, ub)
 
-    def _tasks(self, task, q, v, cmd, contacts, t: float) -> None:
+    def _tasks(self, tasks: _Tasks, q, v, cmd, contacts, t: float) -> None:
         """The weighted tasks of the default objective (see the module docstring)."""
         robot, st, w = self.robot, self.settings, self.settings.weights
         feet = list(cmd.feet)
         ref = feet[0]  # the controller's reference foot: its task is the torso's motion
         fc = cmd.feet[ref]
         wt = [w.torso_horizontal] * 2 + [w.torso_height] + [w.torso_orientation] * 3
-        task(robot.feet[ref].leg_v, fc.Ja, fc.u_x - fc.drift, wt)
+        tasks.block(robot.feet[ref].leg_v, fc.Ja, fc.u_x - fc.drift, wt)
         world = self.references  # a walk's: the CoM and the swing feet in the world
         for f in feet[1:]:
             if f not in contacts.feet:
                 if world is None:
                     fc = cmd.feet[f]
-                    task(robot.feet[f].leg_v, fc.Ja, fc.u_x - fc.drift, w.swing_foot)
+                    tasks.block(robot.feet[f].leg_v, fc.Ja, fc.u_x - fc.drift, w.swing_foot)
                 else:
                     J, target = self._world_foot(q, v, f, t)
-                    task(np.arange(robot.nv), J, target, w.swing_foot)
+                    tasks.full(J, target, w.swing_foot)
         if world is not None and w.com > 0:
             J, target = self._com(q, v, t)
-            task(np.arange(robot.nv), J, target, w.com)
+            tasks.full(J, target, w.com)
         arms = 6 + np.asarray(self.controller.other_joints, dtype=int)
         if len(arms):
-            task(arms, np.eye(len(arms)), cmd.u[arms - 6], w.arms)
-        legs = np.concatenate([robot.feet[f].leg_v for f in robot.feet])
+            tasks.diagonal(arms, cmd.u[arms - 6], w.arms)
+        legs = self._legs
         post = st.posture_kp * (self.q_posture[legs - 6] - q[legs + 1]) - st.posture_kd * v[legs]
-        task(legs, np.eye(len(legs)), post, w.posture)
+        tasks.diagonal(legs, post, w.posture)
 
     def _com(self, q, v, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The CoM task: rows (2, nv) and the horizontal acceleration they must give (eq. 11
@@ -246,7 +244,7 @@ class QPLaw:
         g = self.controller.gains
         c_d, cd_d, cdd_d = self.references.com(t)
         J = pin.jacobianCenterOfMass(model, data, q)
-        pin.centerOfMass(model, data, q, v, np.zeros(model.nv))
+        pin.centerOfMass(model, data, q, v, self._a0)
         c, cd, drift = data.com[0], data.vcom[0], data.acom[0]
         target = cdd_d + g.kd * (cd_d - cd) + g.kp * (c_d - c) - drift
         return J[:2], target[:2]
@@ -259,9 +257,6 @@ class QPLaw:
         g = self.controller.gains
         fid = self.robot.feet[foot].contact_frame
         p_d, pd_d, pdd_d, yaw, yawd, yawdd = self.references.world_foot(foot, t)
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
         J = pin.getFrameJacobian(model, data, fid, LWA)
         M = data.oMf[fid]
         vel = pin.getFrameVelocity(model, data, fid, LWA)
@@ -271,49 +266,66 @@ class QPLaw:
         w_d, wd_d = np.array([0.0, 0.0, yawd]), np.array([0.0, 0.0, yawdd])
         lin = pdd_d + g.kd * (pd_d - vel.linear) + g.kp * (p_d - M.translation) - acc.linear
         ang = wd_d + g.kd * (w_d - vel.angular) - g.kp * e_rot - acc.angular
-        return J, np.concatenate([lin, ang])
+        target = np.empty(6)
+        target[:3], target[3:] = lin, ang
+        return J, target
 
     def _inequalities(self, q, v, terms, ct, contacts, G, N, f0, alpha):
         """C (m, nx), l, u: wrench cones, torque limits, reach bounds."""
         robot, st = self.robot, self.settings
-        nz = N.shape[1]
-        C, lo, hi = [], [], []
-        pin.framesForwardKinematics(robot.model, robot.data, q)
-        mu = st.friction / np.sqrt(2.0)
-        for i, f in enumerate(contacts.feet):
-            foot = robot.description.foot(f)
-            X, Y = (0.5 * (1 - st.cop_margin) * x for x in foot.sole_size)
-            U = RectangularSole(X, Y, mu).face_matrix()
-            Mf = robot.data.oMf[robot.feet[f].sole_frame]
-            Mc = robot.data.oMf[robot.feet[f].contact_frame]
-            T = _to_sole(Mc.translation - Mf.translation, Mf.rotation)
-            UT = U @ T
-            rows = slice(6 * i, 6 * i + 6)
-            C.append(np.hstack([UT @ G[rows], UT @ N[rows]]))
-            bound = -UT @ f0[rows]
+        nv, nz, n = robot.nv, N.shape[1], robot.nv - 6
+        cones = [self._cone(f) for f in contacts.feet]
+        m = sum(len(U) for U in cones) + n + len(self.geoms)
+        C = np.empty((m, nv + nz))
+        lo, hi = np.full(m, -np.inf), np.empty(m)
+        data = robot.data
+        r0 = 0
+        for i, (f, U) in enumerate(zip(contacts.feet, cones, strict=True)):
+            Mf = data.oMf[robot.feet[f].sole_frame]
+            Mc = data.oMf[robot.feet[f].contact_frame]
+            UT = U @ _to_sole(Mc.translation - Mf.translation, Mf.rotation)
+            rows, block = slice(r0, r0 + len(U)), slice(6 * i, 6 * i + 6)
+            C[rows, :nv] = UT @ G[block]
+            C[rows, nv:] = UT @ N[block]
+            bound = -UT @ f0[block]
             share = 1.0 if alpha is None else alpha[i]
             bound[0] -= st.min_normal_force * st.weight * share  # -f_z <= -f_min
-            lo.append(np.full(len(bound), -np.inf))
-            hi.append(bound)
+            hi[rows] = bound
+            r0 += len(U)
         Jj = ct.Jc[:, 6:].T  # (n, 6k)
         Hd = terms.H[6:] + np.diag(st.damping_step * terms.damping)[6:]
-        C.append(np.hstack([Hd - Jj @ G, -Jj @ N]))
+        rows = slice(r0, r0 + n)
+        C[rows, :nv] = Hd - Jj @ G
+        C[rows, nv:] = -Jj @ N
         c = terms.h[6:] - Jj @ f0
-        lo.append(-st.torque_limits - c)
-        hi.append(st.torque_limits - c)
+        lo[rows] = -st.torque_limits - c
+        hi[rows] = st.torque_limits - c
+        r0 += n
         for geom in self.geoms.values():
-            row, bound = self._reach_row(q, v, geom)
-            C.append(np.concatenate([row, np.zeros(nz)])[None])
-            lo.append(np.array([-np.inf]))
-            hi.append(np.array([bound]))
-        return np.vstack(C), np.concatenate(lo), np.concatenate(hi)
+            C[r0, :nv], hi[r0] = self._reach_row(geom)
+            C[r0, nv:] = 0.0
+            r0 += 1
+        return C, lo, hi
 
-    def _reach_row(self, q, v, geom: LegGeometry) -> tuple[np.ndarray, float]:
+    def _cone(self, foot: str) -> np.ndarray:
+        """U (17, 6) of the foot's sole (:mod:`stance.contact_wrench`), the friction pyramid
+        inscribed in the cone and the sole shrunk by the CoP margin; kept per settings."""
+        st = self.settings
+        if self._cones[0] is not st:
+            self._cones = (st, {})
+        U = self._cones[1].get(foot)
+        if U is None:
+            sole = self.robot.description.foot(foot).sole_size
+            X, Y = (0.5 * (1 - st.cop_margin) * x for x in sole)
+            U = self._cones[1][foot] = RectangularSole(
+                X, Y, st.friction / np.sqrt(2.0)
+            ).face_matrix()
+        return U
+
+    def _reach_row(self, geom: LegGeometry) -> tuple[np.ndarray, float]:
         """d_ddot = row a + offset for the leg's hip-to-ankle distance; the row and the bound
         it must stay below."""
         model, data = self.robot.model, self.robot.data
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.computeJointJacobians(model, data, q)
         ph, pa = data.oMi[geom.hip_id], data.oMi[geom.ankle_id]
         r = pa.translation - ph.translation
         d = float(np.linalg.norm(r))
@@ -354,6 +366,42 @@ class QPLaw:
         return "solved" if ok else p.status
 
 
+class _Tasks:
+    """Accumulates ``sum_i w_i ((J a)_i - target_i)^2`` into the cost (Hq, gq) by index:
+    the same floating-point operations as a task over every column, zero-padded."""
+
+    def __init__(self, Hq: np.ndarray, gq: np.ndarray):
+        self.Hq, self.gq = Hq, gq
+
+    def block(self, cols: np.ndarray, J: np.ndarray, target: np.ndarray, weight) -> None:
+        """A task on the columns ``cols`` of a (J: rows x len(cols))."""
+        W = np.broadcast_to(np.asarray(weight, dtype=float), (J.shape[0],))
+        self.Hq[np.ix_(cols, cols)] += J.T @ (W[:, None] * J)
+        M = np.zeros((J.shape[0], self.Hq.shape[0]))  # the matrix-vector product of the
+        M[:, cols] = J  # padded rows (BLAS sums a short product in another order)
+        self.gq[:] -= M.T @ (W * target)
+
+    def full(self, J: np.ndarray, target: np.ndarray, weight: float) -> None:
+        """A task on every acceleration (J: rows x nv); no internal force."""
+        nv = J.shape[1]
+        if nv == self.Hq.shape[0]:
+            self.Hq += J.T @ (weight * J)
+            self.gq -= J.T @ (weight * target)
+        else:
+            self.block(np.arange(nv), J, target, weight)
+
+    def diagonal(self, idx: np.ndarray, target: np.ndarray, weight: float) -> None:
+        """``weight * ||a[idx] - target||^2``: the identity task."""
+        self.Hq[idx, idx] += weight
+        self.gq[idx] -= weight * target
+
+    def add_diagonal(self, start: int, stop: int, weight: float) -> None:
+        """``weight`` added to the diagonal of Hq from ``start`` to ``stop`` (a
+        regularisation)."""
+        idx = np.arange(start, stop)
+        self.Hq[idx, idx] += weight
+
+
 def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """P (6k, 6) with ``Jb^T P = I`` (share-weighted minimum norm) and N (6k, 6k - 6) a basis
     of the internal forces (none where a foot's share is 0)."""
@@ -391,10 +439,20 @@ def _equalities_only(p: Problem) -> np.ndarray:
 
 
 def _active_rows(p: Problem, tol: float = 1e-7) -> int:
-    """How many inequalities (rows and box) sit on a bound at the solution."""
+    """How many inequalities (rows and box) sit on a bound at the solution (within
+    ``np.isclose(value, bound, atol=tol * (1 + |C x|))`` for the rows, ``atol=tol`` for
+    the box; infinite bounds never)."""
     x = p.x
     assert x is not None
     cx = p.C @ x
-    scale = 1.0 + np.abs(cx)
-    n = int(np.sum(np.isclose(cx, p.u, atol=tol * scale) | np.isclose(cx, p.l, atol=tol * scale)))
-    return n + int(np.sum(np.isclose(x, p.ub, atol=tol) | np.isclose(x, p.lb, atol=tol)))
+    atol = tol * (1.0 + np.abs(cx))
+    n = int(np.count_nonzero(_close(cx, p.u, atol) | _close(cx, p.l, atol)))
+    return n + int(np.count_nonzero(_close(x, p.ub, tol) | _close(x, p.lb, tol)))
+
+
+def _close(x: np.ndarray, bound: np.ndarray, atol) -> np.ndarray:
+    """``np.isclose(x, bound, atol=atol)`` (rtol 1e-5) for finite x, without its overhead:
+    an infinite bound is never close."""
+    with np.errstate(invalid="ignore"):  # inf - inf
+        near = np.abs(x - bound) <= atol + 1e-5 * np.abs(bound)
+    return near & np.isfinite(bound)
