@@ -22,6 +22,7 @@ is the same ramp of eq. (5a) on successive intervals, each starting where the la
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -46,8 +47,11 @@ class Profile:
         if self.axis not in range(6):
             raise ValueError(f"profile axis {self.axis}; valid: 0..5 ({', '.join(AXES)})")
 
-    def evaluate(self, t: float | np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Displacement, velocity and acceleration from the start value at time ``t``."""
+    def evaluate(self, t: float | np.ndarray) -> tuple[Any, Any, Any]:
+        """Displacement, velocity and acceleration from the start value at time ``t``
+        (floats for a float ``t``, arrays of its shape otherwise)."""
+        if isinstance(t, float | int):
+            return self._at(float(t))
         t = np.asarray(t, dtype=float) - self.t0
         w = 2.0 * np.pi / self.t_f
         active = (t >= 0.0) & (t <= self.t_f)
@@ -61,6 +65,23 @@ class Profile:
             s = self.d / 2.0 * (1.0 - np.cos(w * tc))
             sd = np.where(active, self.d / 2.0 * w * np.sin(w * tc), 0.0)
             sdd = np.where(active, self.d / 2.0 * w**2 * np.cos(w * tc), 0.0)
+        return s, sd, sdd
+
+    def _at(self, t: float) -> tuple[float, float, float]:
+        """:meth:`evaluate` at one time: the same operations on floats (a control tick)."""
+        t -= self.t0
+        w = 2.0 * np.pi / self.t_f
+        active = 0.0 <= t <= self.t_f
+        tc = min(max(t, 0.0), self.t_f)
+        if self.kind == "ramp":
+            p = self.d / self.t_f
+            s = p * (tc - float(np.sin(w * tc)) / w)
+            sd = p * (1.0 - float(np.cos(w * tc))) if active else 0.0
+            sdd = p * w * float(np.sin(w * tc)) if active else 0.0
+        else:
+            s = self.d / 2.0 * (1.0 - float(np.cos(w * tc)))
+            sd = self.d / 2.0 * w * float(np.sin(w * tc)) if active else 0.0
+            sdd = self.d / 2.0 * w**2 * float(np.cos(w * tc)) if active else 0.0
         return s, sd, sdd
 
 
@@ -121,10 +142,11 @@ class TorsoTrajectory:
         return max((p.t0 + p.t_f for p in self.profiles), default=0.0)
 
     def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        out = np.zeros((3, 6))
+        out = [[0.0] * 6 for _ in range(3)]
         for p in self.profiles:
-            out[:, p.axis] += p.evaluate(t)
-        return out[0], out[1], out[2]
+            for row, x in zip(out, p.evaluate(t), strict=True):
+                row[p.axis] += float(x)
+        return np.array(out[0]), np.array(out[1]), np.array(out[2])
 
     def sample(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Vectorised evaluate: three (len(times), 6) arrays."""

@@ -36,7 +36,9 @@ def dls_pinv(
     lam2 = 0.0
     if threshold > 0 and smin < threshold:
         lam2 = (1.0 - (smin / threshold) ** 2) * max_damping**2
-    if lam2 == 0.0:
+    if lam2 == 0.0 and smin > 1e-12 * s[0]:
+        inv = 1.0 / s  # (s is sorted: every value kept)
+    elif lam2 == 0.0:
         inv = np.where(s > 1e-12 * s[0], 1.0 / np.where(s > 0, s, 1.0), 0.0)
     else:
         inv = s / (s**2 + lam2)

@@ -406,7 +406,7 @@ def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, 
     """P (6k, 6) with ``Jb^T P = I`` (share-weighted minimum norm) and N (6k, 6k - 6) a basis
     of the internal forces (none where a foot's share is 0)."""
     if alpha is None:
-        P = np.linalg.pinv(Jb.T)
+        P = _pinv(Jb.T)
     else:
         Aw = np.repeat(alpha, 6)[:, None] * Jb
         P = Aw @ np.linalg.inv(Jb.T @ Aw)
@@ -415,6 +415,16 @@ def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, 
         return P, np.zeros((m, 0))
     _, s, Vt = np.linalg.svd(Jb.T)
     return P, Vt[int(np.sum(s > s[0] * 1e-12)) :].T
+
+
+def _pinv(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.pinv(a)`` of a real matrix (rcond 1e-15): the same operations, without
+    its wrapper's overhead."""
+    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    large = s > 1e-15 * np.max(s)
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(vt.T, np.multiply(s[:, None], u.T))
 
 
 def _to_sole(r: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -452,7 +462,5 @@ def _active_rows(p: Problem, tol: float = 1e-7) -> int:
 
 def _close(x: np.ndarray, bound: np.ndarray, atol) -> np.ndarray:
     """``np.isclose(x, bound, atol=atol)`` (rtol 1e-5) for finite x, without its overhead:
-    an infinite bound is never close."""
-    with np.errstate(invalid="ignore"):  # inf - inf
-        near = np.abs(x - bound) <= atol + 1e-5 * np.abs(bound)
-    return near & np.isfinite(bound)
+    an infinite bound is never close (and x - bound is then infinite, never NaN)."""
+    return (np.abs(x - bound) <= atol + 1e-5 * np.abs(bound)) & np.isfinite(bound)

@@ -178,6 +178,10 @@ class WalkReferences:
 
     def com(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The CoM's position, velocity, acceleration (3,) each at t (world)."""
+        c, cd, cdd = self._memoized(("com", "", t), lambda: self._com(t))
+        return c.copy(), cd.copy(), cdd.copy()
+
+    def _com(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         k = int(min(max(t, 0.0) // self.T, len(self.times) - 2))
         tau = min(max(t - self.times[k], 0.0), self.T)
         out = []
@@ -219,12 +223,20 @@ class WalkReferences:
     def relative(self, foot: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The foot's desired pose relative to the torso (position, rpy), its rate and its
         acceleration at t."""
+        out = self._memoized(("relative", foot, t), lambda: self._relative(foot, t))
+        return out[0].copy(), out[1].copy(), out[2].copy()
+
+    def _relative(self, foot: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a, b, c = (self._relative_pose(foot, t + d) for d in (-FD, 0.0, FD))
         return b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2
 
     def world_foot(self, foot: str, t: float):
         """The foot's contact frame in the world at t: position, velocity, acceleration (3,)
         each and yaw, yaw rate, yaw acceleration (central differences)."""
+        p, pd, pdd, *yaw = self._memoized(("world", foot, t), lambda: self._world_foot(foot, t))
+        return (p.copy(), pd.copy(), pdd.copy(), *yaw)
+
+    def _world_foot(self, foot: str, t: float):
         (a, ya), (b, yb), (c, yc) = (self.contact_frame(foot, t + d) for d in (-FD, 0.0, FD))
         return (
             b,
