@@ -24,6 +24,8 @@ The same viability bound keeps a leg from straightening (:func:`reach_bound`): t
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -58,5 +60,7 @@ def joint_bounds(
 
 def reach_bound(d: float, d_dot: float, d_max: float, A: float, T: float) -> float:
     """The largest second derivative of a leg's hip-to-ankle distance d [m] (rate d_dot)
-    after which it can still stop before d_max, decelerating at A [m/s^2]."""
-    return float(viable_upper(np.array(d), np.array(d_dot), np.array(d_max), A, T))
+    after which it can still stop before d_max, decelerating at A [m/s^2]
+    (:func:`viable_upper` of one distance, on floats)."""
+    room = max(d_max - d, 0.0)
+    return (-(d_dot + A * T) + math.sqrt(A**2 * T**2 + 2 * A * room)) / T

@@ -42,6 +42,7 @@ falls back to the solution of the equalities alone (the inverse-dynamics law), n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -139,6 +140,9 @@ class QPLaw:
         self._qp: Any = None  # proxsuite's dense QP, kept between ticks (warm start)
         self._shape: tuple[int, int, int] | None = None
         self._legs = np.concatenate([robot.feet[f].leg_v for f in robot.feet])
+        self._arms = 6 + np.asarray(controller.other_joints, dtype=int)
+        self._joint_rows = np.arange(robot.nv - 6)
+        self._tiled: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (gains, k) -> tiled
         self._cones: tuple[Any, dict[str, np.ndarray]] = (None, {})  # (settings, U per foot)
         self._a0 = np.zeros(robot.nv)
 
@@ -194,7 +198,7 @@ class QPLaw:
         tasks.add_diagonal(nv, nx, w.internal_forces)
         tasks.add_diagonal(0, nv, 1e-12)
         k = len(contacts.feet)
-        kp, kd = self.gains.tiled(k)
+        kp, kd = self._gains_tiled(k)
         A = np.zeros((6 * k, nx))
         A[:, :nv] = ct.Jc
         b = -(kd * ct.vc + kp * ct.ec) - ct.drift
@@ -210,13 +214,21 @@ class QPLaw:
         )
         return Problem(Hq, gq, A, b, rows, lo, hi, lb, ub)
 
+    def _gains_tiled(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``self.gains.tiled(k)``, kept (the gains are frozen)."""
+        key = (self.gains, k)
+        hit = self._tiled.get(key)
+        if hit is None:
+            hit = self._tiled[key] = self.gains.tiled(k)
+        return hit
+
     def _tasks(self, tasks: _Tasks, q, v, cmd, contacts, t: float) -> None:
         """The weighted tasks of the default objective (see the module docstring)."""
         robot, st, w = self.robot, self.settings, self.settings.weights
         feet = list(cmd.feet)
         ref = feet[0]  # the controller's reference foot: its task is the torso's motion
         fc = cmd.feet[ref]
-        wt = [w.torso_horizontal] * 2 + [w.torso_height] + [w.torso_orientation] * 3
+        wt = np.array([w.torso_horizontal] * 2 + [w.torso_height] + [w.torso_orientation] * 3)
         tasks.block(robot.feet[ref].leg_v, fc.Ja, fc.u_x - fc.drift, wt)
         world = self.references  # a walk's: the CoM and the swing feet in the world
         for f in feet[1:]:
@@ -230,7 +242,7 @@ class QPLaw:
         if world is not None and w.com > 0:
             J, target = self._com(q, v, t)
             tasks.full(J, target, w.com)
-        arms = 6 + np.asarray(self.controller.other_joints, dtype=int)
+        arms = self._arms
         if len(arms):
             tasks.diagonal(arms, cmd.u[arms - 6], w.arms)
         legs = self._legs
@@ -293,7 +305,8 @@ class QPLaw:
             hi[rows] = bound
             r0 += len(U)
         Jj = ct.Jc[:, 6:].T  # (n, 6k)
-        Hd = terms.H[6:] + np.diag(st.damping_step * terms.damping)[6:]
+        Hd = terms.H[6:] + 0.0  # + diag(dt D) on the joints' diagonal (as H[6:] + diag)
+        Hd[self._joint_rows, self._joint_rows + 6] += st.damping_step * terms.damping[6:]
         rows = slice(r0, r0 + n)
         C[rows, :nv] = Hd - Jj @ G
         C[rows, nv:] = -Jj @ N
@@ -326,25 +339,25 @@ class QPLaw:
         """d_ddot = row a + offset for the leg's hip-to-ankle distance; the row and the bound
         it must stay below."""
         model, data = self.robot.model, self.robot.data
-        ph, pa = data.oMi[geom.hip_id], data.oMi[geom.ankle_id]
-        r = pa.translation - ph.translation
-        d = float(np.linalg.norm(r))
+        hip, ankle = geom.hip_id, geom.ankle_id
+        r = data.oMi[ankle].translation - data.oMi[hip].translation
+        d = math.sqrt(float(r @ r))  # np.linalg.norm's operations
         u = r / d
-        Jh = pin.getJointJacobian(model, data, geom.hip_id, LWA)[:3]
-        Ja = pin.getJointJacobian(model, data, geom.ankle_id, LWA)[:3]
-        vh, va = (pin.getVelocity(model, data, j, LWA).linear for j in (geom.hip_id, geom.ankle_id))
-        ah, aa = (
-            pin.getClassicalAcceleration(model, data, j, LWA).linear
-            for j in (geom.hip_id, geom.ankle_id)
+        Jh = pin.getJointJacobian(model, data, hip, LWA)[:3]
+        Ja = pin.getJointJacobian(model, data, ankle, LWA)[:3]
+        dv = (
+            pin.getVelocity(model, data, ankle, LWA).linear
+            - pin.getVelocity(model, data, hip, LWA).linear
         )
-        dv = va - vh
+        da = pin.getClassicalAcceleration(model, data, ankle, LWA).linear - (
+            pin.getClassicalAcceleration(model, data, hip, LWA).linear
+        )
         d_dot = float(u @ dv)
-        offset = float(u @ (aa - ah)) + (float(dv @ dv) - d_dot**2) / d
+        offset = float(u @ da) + (float(dv @ dv) - d_dot**2) / d
         st = self.settings
         d_max = (1.0 - st.reach_margin) * geom.reach
-        return u @ (Ja - Jh), reach_bound(
-            d, d_dot, d_max, st.reach_deceleration, st.period
-        ) - offset
+        bound = reach_bound(d, d_dot, d_max, st.reach_deceleration, st.period)
+        return u @ (Ja - Jh), bound - offset
 
     def _solve(self, p: Problem) -> str:
         nx, neq, nin = len(p.g), len(p.b), len(p.l)
@@ -374,12 +387,17 @@ class _Tasks:
         self.Hq, self.gq = Hq, gq
 
     def block(self, cols: np.ndarray, J: np.ndarray, target: np.ndarray, weight) -> None:
-        """A task on the columns ``cols`` of a (J: rows x len(cols))."""
-        W = np.broadcast_to(np.asarray(weight, dtype=float), (J.shape[0],))
-        self.Hq[np.ix_(cols, cols)] += J.T @ (W[:, None] * J)
+        """A task on the columns ``cols`` of a (J: rows x len(cols)); ``weight`` a float or
+        one per row."""
+        if isinstance(weight, float | int):
+            WJ, Wt = weight * J, weight * target
+        else:
+            W = np.asarray(weight, dtype=float)
+            WJ, Wt = W[:, None] * J, W * target
+        self.Hq[cols[:, None], cols] += J.T @ WJ
         M = np.zeros((J.shape[0], self.Hq.shape[0]))  # the matrix-vector product of the
         M[:, cols] = J  # padded rows (BLAS sums a short product in another order)
-        self.gq[:] -= M.T @ (W * target)
+        self.gq -= M.T @ Wt
 
     def full(self, J: np.ndarray, target: np.ndarray, weight: float) -> None:
         """A task on every acceleration (J: rows x nv); no internal force."""
