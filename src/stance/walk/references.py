@@ -62,6 +62,7 @@ class WalkReferences:
         preview: float = 1.6,
     ):
         self.robot, self.steps, self.start, self.t_end = robot, steps, start, t_end
+        self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
         self.height, self.floor_z, self.T = height, floor_z, T
         self.sole_size, self.clearance = sole_size, clearance
         model, data = robot.model, robot.data
@@ -83,7 +84,6 @@ class WalkReferences:
         self.com_x, self.zmp_x = com_from_zmp(gains, zmp[:, 0], np.array([c0[0], 0, 0]))
         self.com_y, self.zmp_y = com_from_zmp(gains, zmp[:, 1], np.array([c0[1], 0, 0]))
         self.zmp_ref = zmp
-        self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
 
     # ------------------------------------------------------------------ soles
     def _step_of(self, foot: str, t: float) -> tuple[int, Footstep] | None:
@@ -127,6 +127,10 @@ class WalkReferences:
 
     def sole(self, foot: str, t: float) -> tuple[np.ndarray, float]:
         """The sole's centre (3,) [m] and its yaw [rad] at t (world)."""
+        p, yaw = self._memoized(("sole", foot, t), lambda: self._sole(foot, t))
+        return p.copy(), yaw
+
+    def _sole(self, foot: str, t: float) -> tuple[np.ndarray, float]:
         hit = self._step_of(foot, t)
         if hit is None:
             x, y, yaw = self._rest(foot, t)
@@ -214,11 +218,13 @@ class WalkReferences:
 
     # ------------------------------------------------------------------ for the controller
     def _relative_pose(self, foot: str, t: float) -> np.ndarray:
-        p_t, yaw_t = self.torso(t)
-        p_f, yaw_f = self.contact_frame(foot, t)
-        R = rotation(yaw_t)
-        rel = np.concatenate([R.T @ (p_f[:2] - p_t[:2]), [p_f[2] - p_t[2]]])
-        return np.concatenate([rel, [0.0, 0.0, yaw_f - yaw_t]])
+        p_t, yaw_t = self._memoized(("torso", "", t), lambda: self._torso(t))
+        p_f, yaw_f = self._memoized(("frame", foot, t), lambda: self._contact_frame(foot, t))
+        out = np.zeros(6)  # (position, rpy) relative to the torso, its axes
+        out[:2] = rotation(yaw_t).T @ (p_f[:2] - p_t[:2])
+        out[2] = p_f[2] - p_t[2]
+        out[5] = yaw_f - yaw_t
+        return out
 
     def relative(self, foot: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The foot's desired pose relative to the torso (position, rpy), its rate and its
