@@ -63,6 +63,7 @@ class WalkReferences:
     ):
         self.robot, self.steps, self.start, self.t_end = robot, steps, start, t_end
         self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
+        self._turns: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # see _turn
         self.height, self.floor_z, self.T = height, floor_z, T
         self.sole_size, self.clearance = sole_size, clearance
         model, data = robot.model, robot.data
@@ -153,10 +154,20 @@ class WalkReferences:
         return p.copy(), yaw
 
     def _contact_frame(self, foot: str, t: float) -> tuple[np.ndarray, float]:
-        p, yaw = self.sole(foot, t)
-        R = np.eye(3)
-        R[:2, :2] = rotation(yaw)
-        return p + R @ self.tip[foot], yaw
+        p, yaw = self._memoized(("sole", foot, t), lambda: self._sole(foot, t))
+        return p + self._turn(yaw)[1] @ self.tip[foot], yaw
+
+    def _turn(self, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """``rotation(yaw)`` (2, 2) and the same about z (3, 3), kept per yaw (a foot on the
+        floor keeps its yaw for a whole phase)."""
+        hit = self._turns.get(yaw)
+        if hit is None:
+            if len(self._turns) > 64:
+                self._turns.clear()
+            R = np.eye(3)
+            R[:2, :2] = rotation(yaw)
+            hit = self._turns[yaw] = (rotation(yaw), R)
+        return hit
 
     # ------------------------------------------------------------------ ZMP, CoM, torso
     def zmp_reference(self, t: float) -> np.ndarray:
@@ -203,7 +214,9 @@ class WalkReferences:
         return np.array([cx, cy, self.c0[2]]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0])
 
     def _heading(self, t: float) -> float:
-        return 0.5 * sum(self.sole(f, t)[1] for f in self.start)
+        return 0.5 * sum(
+            self._memoized(("sole", f, t), lambda f=f: self._sole(f, t))[1] for f in self.start
+        )
 
     def torso(self, t: float) -> tuple[np.ndarray, float]:
         """The torso's position (3,) and heading at t (world)."""
@@ -211,9 +224,9 @@ class WalkReferences:
         return p.copy(), yaw
 
     def _torso(self, t: float) -> tuple[np.ndarray, float]:
-        c, _, _ = self.com(t)
+        c = self._memoized(("com", "", t), lambda: self._com(t))[0]
         yaw = self._heading(t)
-        xy = c[:2] - rotation(yaw) @ self.offset
+        xy = c[:2] - self._turn(yaw)[0] @ self.offset
         return np.array([xy[0], xy[1], self.torso0[2]]), yaw
 
     # ------------------------------------------------------------------ for the controller
@@ -221,7 +234,7 @@ class WalkReferences:
         p_t, yaw_t = self._memoized(("torso", "", t), lambda: self._torso(t))
         p_f, yaw_f = self._memoized(("frame", foot, t), lambda: self._contact_frame(foot, t))
         out = np.zeros(6)  # (position, rpy) relative to the torso, its axes
-        out[:2] = rotation(yaw_t).T @ (p_f[:2] - p_t[:2])
+        out[:2] = self._turn(yaw_t)[0].T @ (p_f[:2] - p_t[:2])
         out[2] = p_f[2] - p_t[2]
         out[5] = yaw_f - yaw_t
         return out
