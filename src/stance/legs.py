@@ -81,6 +81,12 @@ def leg_geometry(robot: RobotModel, foot: str) -> LegGeometry:
 def leg_extension(robot: RobotModel, q: np.ndarray, geometry: LegGeometry) -> float:
     """Distance from the hip to the ankle joint origin at Pinocchio q [m]."""
     pin.forwardKinematics(robot.model, robot.data, q)
+    return leg_extension_placed(robot, geometry)
+
+
+def leg_extension_placed(robot: RobotModel, geometry: LegGeometry) -> float:
+    """:func:`leg_extension` at the joint placements ``robot.data`` holds now (after a
+    forward kinematics)."""
     return float(
         np.linalg.norm(
             robot.data.oMi[geometry.ankle_id].translation

@@ -24,8 +24,17 @@ MIN_NORMAL_FORCE = 1e-9  # [N] below this the ZMP is undefined (no load)
 def total_wrench_at_origin(points: np.ndarray, wrenches: np.ndarray) -> np.ndarray:
     """Sum of wrenches (k, 6) applied at points (k, 3), moved to the world origin.  (6,)"""
     f = wrenches[:, :3].sum(axis=0)
-    n = (wrenches[:, 3:] + np.cross(points, wrenches[:, :3])).sum(axis=0)
+    n = (wrenches[:, 3:] + _cross_rows(points, wrenches[:, :3])).sum(axis=0)
     return np.concatenate([f, n])
+
+
+def _cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross(a, b)`` of two (k, 3) arrays: the same operations, without its overhead."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def zmp_from_wrench(wrench_origin: np.ndarray, floor_z: float) -> np.ndarray:
@@ -153,10 +162,20 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
 def sole_corners_world(robot: RobotModel, q: np.ndarray) -> dict[str, np.ndarray]:
     """Corners (4, 3) of every foot's sole rectangle in the world at Pinocchio q."""
     pin.forwardKinematics(robot.model, robot.data, q)
+    return sole_corners_placed(robot)
+
+
+def sole_corners_placed(
+    robot: RobotModel, corners: dict[str, np.ndarray] | None = None
+) -> dict[str, np.ndarray]:
+    """:func:`sole_corners_world` at the joint placements ``robot.data`` holds now (after a
+    forward kinematics); ``corners``: each foot's ``sole_corners()``, where the caller
+    keeps them."""
     out = {}
     for foot in robot.description.feet:
         M = robot.data.oMi[robot.feet[foot.name].joint]
-        out[foot.name] = (M.rotation @ foot.sole_corners().T).T + M.translation
+        local = foot.sole_corners() if corners is None else corners[foot.name]
+        out[foot.name] = (M.rotation @ local.T).T + M.translation
     return out
 
 
@@ -166,15 +185,24 @@ def support_polygon(robot: RobotModel, q: np.ndarray) -> np.ndarray:
     return convex_hull(corners[:, :2])
 
 
-def signed_margin(point: np.ndarray, polygon: np.ndarray) -> float:
-    """Distance from ``point`` to the boundary of a convex CCW polygon: + inside, - outside."""
+def polygon_edges(polygon: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A polygon's (m, 2) vertices, edge vectors to the next vertex and edge lengths, as
+    :func:`signed_margin` uses them (for a caller that asks about one polygon often)."""
+    e = np.roll(polygon, -1, axis=0) - polygon
+    return polygon, e, np.linalg.norm(e, axis=1)
+
+
+def signed_margin(
+    point: np.ndarray,
+    polygon: np.ndarray,
+    edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> float:
+    """Distance from ``point`` to the boundary of a convex CCW polygon: + inside, - outside.
+    ``edges``: :func:`polygon_edges` of that polygon, where the caller keeps them."""
     p = np.asarray(point, dtype=float)[:2]
     if not np.all(np.isfinite(p)):
         return float("nan")
-    a = polygon
-    b = np.roll(polygon, -1, axis=0)
-    e = b - a
-    length = np.linalg.norm(e, axis=1)
+    a, e, length = polygon_edges(polygon) if edges is None else edges
     # signed distance to each edge's supporting line, + on the inner (left) side
     side = (e[:, 0] * (p[1] - a[:, 1]) - e[:, 1] * (p[0] - a[:, 0])) / length
     if np.all(side >= 0):

@@ -17,7 +17,7 @@ import pinocchio as pin
 
 from stance.control.operational import KinematicCommand
 from stance.engines.base import StepOutput
-from stance.legs import leg_extension
+from stance.legs import leg_extension_placed
 from stance.rotations import matrix_to_rpy
 from stance.run.reference import Tick
 from stance.run.setup import Setup
@@ -25,7 +25,9 @@ from stance.runlog import RunLog, array_shapes
 from stance.zmp import (
     centroidal_momenta,
     convex_hull,
+    polygon_edges,
     signed_margin,
+    sole_corners_placed,
     sole_corners_world,
     zmp_from_contacts,
     zmp_from_momentum_rates,
@@ -51,6 +53,8 @@ class Recorder:
         self.torso_start = q0[:3].copy()
         self.phases: list[dict[str, Any]] = []
         self.polygon = np.zeros((0, 2))
+        self.edges = polygon_edges(self.polygon)
+        self.sole_local = {f.name: f.sole_corners() for f in robot.description.feet}
         shapes = array_shapes(n_rows, robot.nq, robot.nv, robot.n_joints, len(self.feet))
         self.A = {key: np.zeros(shape) for key, shape in shapes.items()}
         self.goals_recorded = False  # servo_goal: the joint reference where never recorded
@@ -62,6 +66,7 @@ class Recorder:
         feet where they are now (they stay there until the next phase)."""
         corners = sole_corners_world(self.robot, q)
         self.polygon = support_polygon_of(corners, active)
+        self.edges = polygon_edges(self.polygon)
         self.phases.append(
             {"t_start": t, "contacts": list(active), "support_polygon": self.polygon.tolist()}
         )
@@ -93,8 +98,9 @@ class Recorder:
         pts = np.array([robot.data.oMf[robot.feet[f].contact_frame].translation for f in feet])
         zmp = zmp_from_contacts(pts, out.wrenches, s.floor_z)
         A["zmp"][k] = zmp
-        A["com"][k] = pin.centerOfMass(robot.model, robot.data, q, False)
-        A["zmp_margin"][k] = signed_margin(zmp, self.polygon)
+        A["com"][k] = pin.centerOfMass(robot.model, robot.data, q, False)  # its kinematics:
+        # the joint placements at q, which the legs' extensions and the soles read below
+        A["zmp_margin"][k] = signed_margin(zmp, self.polygon, self.edges)
         A["torso_pos"][k] = q[:3]
         A["torso_rpy"][k] = matrix_to_rpy(pin.Quaternion(q[3:7]).toRotationMatrix())
         A["torso_ref"][k] = self.torso_start + self.setup.plan.torso_displacement(
@@ -106,9 +112,9 @@ class Recorder:
             A["foot_err"][k, i] = fc.error
             A["sigma_min"][k, i] = fc.sigma_min
             A["damping"][k, i] = fc.damping
-            A["leg_extension"][k, i] = leg_extension(robot, q, self.setup.geoms[f])
+            A["leg_extension"][k, i] = leg_extension_placed(robot, self.setup.geoms[f])
             A["contact_active"][k, i] = f in active
-        corners = sole_corners_world(robot, q)
+        corners = sole_corners_placed(robot, self.sole_local)
         for i, f in enumerate(feet):
             A["sole_height"][k, i] = corners[f][:, 2] - s.floor_z
             d = corners[f][:, :2] - self.corners_ref[f][:, :2]
