@@ -159,7 +159,7 @@ def feet_motion(robot: RobotModel, q: np.ndarray, v: np.ndarray, feet) -> dict[s
         rpy = matrix_to_rpy(R)
         Einv = J_theta_inv(rpy)
         rpy_dot = Einv @ twist.angular
-        Ja = np.empty_like(J)
+        Ja = np.empty((6, J.shape[1]))  # C order, as np.vstack gave it (products sum by layout)
         Ja[:3] = J[:3]
         Ja[3:] = Einv @ J[3:]
         drift = np.empty(6)
