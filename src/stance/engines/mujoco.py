@@ -50,7 +50,7 @@ when a part other than a sole touches the floor (the robot fell).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import mujoco
@@ -90,6 +90,9 @@ class MujocoScene:
     model: mujoco.MjModel
     floor: int  # geom id
     soles: dict[int, str]  # sole geom id -> foot name
+    foot_of: dict[tuple[str, ...], np.ndarray] = field(
+        default_factory=dict, compare=False, repr=False
+    )  # see _foot_of
 
 
 def build_scene(
@@ -164,12 +167,9 @@ def floor_wrenches(
     number of floor contacts of other geoms (links: the robot fell)."""
     W = np.zeros((len(feet), 6))
     geom = d.contact.geom[: d.ncon]
-    on_floor = np.flatnonzero((geom == scene.floor).any(axis=1))
+    on_floor = np.flatnonzero((geom[:, 0] == scene.floor) | (geom[:, 1] == scene.floor))
     other = np.where(geom[on_floor, 0] == scene.floor, geom[on_floor, 1], geom[on_floor, 0])
-    foot_of = np.full(scene.model.ngeom, -1)  # geom id -> index in feet, -1: not a sole
-    for g, name in scene.soles.items():
-        foot_of[g] = feet.index(name)
-    foot = foot_of[other]
+    foot = _foot_of(scene, feet)[other]
     is_sole = foot >= 0
     ids, other, foot = on_floor[is_sole], other[is_sole], foot[is_sole]
     if ids.size == 0:
@@ -182,16 +182,27 @@ def floor_wrenches(
     f = sign * np.einsum("cji,cj->ci", frames, f6[:, :3])
     torque = sign * np.einsum("cji,cj->ci", frames, f6[:, 3:])
     r = d.contact.pos[ids] - points[foot]
-    n = torque + np.stack(  # r x f
-        [
-            r[:, 1] * f[:, 2] - r[:, 2] * f[:, 1],
-            r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2],
-            r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0],
-        ],
-        axis=1,
-    )
-    np.add.at(W, foot, np.hstack([f, n]))
+    fn = np.empty((ids.size, 6))  # (f, n), n = torque + r x f
+    fn[:, :3] = f
+    fn[:, 3] = r[:, 1] * f[:, 2] - r[:, 2] * f[:, 1]
+    fn[:, 4] = r[:, 2] * f[:, 0] - r[:, 0] * f[:, 2]
+    fn[:, 5] = r[:, 0] * f[:, 1] - r[:, 1] * f[:, 0]
+    fn[:, 3:] = torque + fn[:, 3:]
+    for j, i in enumerate(foot.tolist()):  # np.add.at's order
+        W[i] += fn[j]
     return W, int(ids.size), int(on_floor.size - ids.size)
+
+
+def _foot_of(scene: MujocoScene, feet: list[str]) -> np.ndarray:
+    """geom id -> index in ``feet`` (-1: not a sole), kept per scene and feet."""
+    key = tuple(feet)
+    hit = scene.foot_of.get(key)
+    if hit is None:
+        hit = np.full(scene.model.ngeom, -1)
+        for g, name in scene.soles.items():
+            hit[g] = feet.index(name)
+        scene.foot_of[key] = hit
+    return hit
 
 
 class _Warnings:
