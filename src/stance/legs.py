@@ -17,6 +17,7 @@ parameters scale with (Froude scaling: speed in leg lengths per second).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -87,12 +88,8 @@ def leg_extension(robot: RobotModel, q: np.ndarray, geometry: LegGeometry) -> fl
 def leg_extension_placed(robot: RobotModel, geometry: LegGeometry) -> float:
     """:func:`leg_extension` at the joint placements ``robot.data`` holds now (after a
     forward kinematics)."""
-    return float(
-        np.linalg.norm(
-            robot.data.oMi[geometry.ankle_id].translation
-            - robot.data.oMi[geometry.hip_id].translation
-        )
-    )
+    r = robot.data.oMi[geometry.ankle_id].translation - robot.data.oMi[geometry.hip_id].translation
+    return math.sqrt(float(r @ r))  # np.linalg.norm's operations
 
 
 def leg_length(robot: RobotModel, foot: str | None = None) -> float:

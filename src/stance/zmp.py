@@ -200,12 +200,12 @@ def signed_margin(
     """Distance from ``point`` to the boundary of a convex CCW polygon: + inside, - outside.
     ``edges``: :func:`polygon_edges` of that polygon, where the caller keeps them."""
     p = np.asarray(point, dtype=float)[:2]
-    if not np.all(np.isfinite(p)):
+    if not np.isfinite(p).all():
         return float("nan")
     a, e, length = polygon_edges(polygon) if edges is None else edges
     # signed distance to each edge's supporting line, + on the inner (left) side
     side = (e[:, 0] * (p[1] - a[:, 1]) - e[:, 1] * (p[0] - a[:, 0])) / length
-    if np.all(side >= 0):
+    if (side >= 0).all():
         return float(side.min())
     # outside: distance to the nearest point of any edge segment
     s = np.clip(((p - a) * e).sum(axis=1) / length**2, 0.0, 1.0)

@@ -141,7 +141,6 @@ class QPLaw:
         self._shape: tuple[int, int, int] | None = None
         self._legs = np.concatenate([robot.feet[f].leg_v for f in robot.feet])
         self._arms = 6 + np.asarray(controller.other_joints, dtype=int)
-        self._joint_rows = np.arange(robot.nv - 6)
         self._tiled: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (gains, k) -> tiled
         self._cones: tuple[Any, dict[str, np.ndarray]] = (None, {})  # (settings, U per foot)
         self._a0 = np.zeros(robot.nv)
@@ -177,7 +176,7 @@ class QPLaw:
         if self.load_share is None:
             return None
         alpha = np.array([self.load_share(f, t) for f in feet], dtype=float)
-        return None if np.all(alpha == alpha[0]) and alpha[0] > 0 else alpha
+        return None if (alpha == alpha[0]).all() and alpha[0] > 0 else alpha
 
     # ----------------------------------------------------------------------- the QP
     # Every term below reads robot.data as :func:`stance.dynamics.contact_terms` leaves it:
@@ -306,7 +305,7 @@ class QPLaw:
             r0 += len(U)
         Jj = ct.Jc[:, 6:].T  # (n, 6k)
         Hd = terms.H[6:] + 0.0  # + diag(dt D) on the joints' diagonal (as H[6:] + diag)
-        Hd[self._joint_rows, self._joint_rows + 6] += st.damping_step * terms.damping[6:]
+        Hd.reshape(-1)[6 :: nv + 1] += st.damping_step * terms.damping[6:]  # Hd[i, 6 + i]
         rows = slice(r0, r0 + n)
         C[rows, :nv] = Hd - Jj @ G
         C[rows, nv:] = -Jj @ N
@@ -373,7 +372,7 @@ class QPLaw:
             self._qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
         self._qp.solve()
         res = self._qp.results
-        ok = res.info.status == SOLVED and np.all(np.isfinite(res.x))
+        ok = res.info.status == SOLVED and np.isfinite(res.x).all()
         p.x, p.y, p.z = np.array(res.x), np.array(res.y), np.array(res.z)
         p.status = "solved" if ok else str(res.info.status).split(".")[-1]
         return "solved" if ok else p.status
@@ -416,8 +415,8 @@ class _Tasks:
     def add_diagonal(self, start: int, stop: int, weight: float) -> None:
         """``weight`` added to the diagonal of Hq from ``start`` to ``stop`` (a
         regularisation)."""
-        idx = np.arange(start, stop)
-        self.Hq[idx, idx] += weight
+        n = self.Hq.shape[0] + 1  # the diagonal's stride in the flat (contiguous) Hq
+        self.Hq.reshape(-1)[start * n : stop * n : n] += weight
 
 
 def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
@@ -429,7 +428,7 @@ def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, 
         Aw = np.repeat(alpha, 6)[:, None] * Jb
         P = Aw @ np.linalg.inv(Jb.T @ Aw)
     m = Jb.shape[0]
-    if m == 6 or (alpha is not None and np.any(alpha < 1e-6)):
+    if m == 6 or (alpha is not None and (alpha < 1e-6).any()):
         return P, np.zeros((m, 0))
     _, s, Vt = np.linalg.svd(Jb.T)
     return P, Vt[int(np.sum(s > s[0] * 1e-12)) :].T

@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from stance.control.operational import OperationalSpaceController
-from stance.legs import LegGeometry, leg_extension
+from stance.legs import LegGeometry, leg_extension_placed
 from stance.model.build import RobotModel
 from stance.servo import goal_offset
 
@@ -67,15 +67,22 @@ class JointReference:
     def advance(self, t: float, active: tuple[str, ...]) -> Tick:
         """One controller period from t [s], with the feet ``active`` on the floor."""
         kc = self.kin.command(t, self.q, self.v, active)
-        ext = np.full(len(self.feet), np.nan)
-        for f, fc in kc.feet.items():
-            i = self.feet.index(f)
-            ext[i] = leg_extension(self.robot, self.q, self.geoms[f])
-            self.sigma[i] = fc.sigma_min
+        ext = self._extensions(kc.feet)
         self.v = self.v.copy()
         self.v[6:] += kc.u * self.dt
         self.q = pin.integrate(self.robot.model, self.q, self.v * self.dt)
         return Tick(self.sigma.copy(), ext, self._saturate())
+
+    def _extensions(self, feet: dict) -> np.ndarray:
+        """The legs' hip-to-ankle distances (k,) at the reference's q, NaN for a foot the
+        command lacks; each commanded foot's sigma_min kept."""
+        pin.forwardKinematics(self.robot.model, self.robot.data, self.q)
+        ext = np.full(len(self.feet), np.nan)
+        for f, fc in feet.items():
+            i = self.feet.index(f)
+            ext[i] = leg_extension_placed(self.robot, self.geoms[f])
+            self.sigma[i] = fc.sigma_min
+        return ext
 
     def _saturate(self) -> np.ndarray:
         """Flag the joints on a limit (the controller's clamp lands them there); clip any
@@ -131,11 +138,7 @@ class PlannedReference(JointReference):
             kept |= dict(zip(placed.feet, placed.targets, strict=True))
             self.contacts = dyn.ContactSet(tuple(active), tuple(kept[f] for f in active))
         out = self.law(t, self.q, self.v, self.contacts)
-        ext = np.full(len(self.feet), np.nan)
-        for f, fc in out.command.feet.items():
-            i = self.feet.index(f)
-            ext[i] = leg_extension(self.robot, self.q, self.geoms[f])
-            self.sigma[i] = fc.sigma_min
+        ext = self._extensions(out.command.feet)
         a = self.law.problem.x[: self.robot.nv]
         if self.servo is not None:
             self.offset = goal_offset(out.tau[6:], self.servo)
