@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from stance import small_linalg
 from stance.errors import KinematicsError
 
 PITCH_SINGULAR_TOL = 1e-6  # [rad] distance of |pitch| from pi/2 where RPY is undefined
@@ -82,4 +83,4 @@ def J_theta_inv(rpy: np.ndarray) -> np.ndarray:
         raise KinematicsError(
             f"J_theta is singular at pitch = {np.degrees(rpy[1]):+.4f} deg; valid: |pitch| < 90 deg"
         )
-    return np.linalg.inv(J_theta(rpy))
+    return small_linalg.inv(J_theta(rpy))

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stance import small_linalg
 from stance.kinematics import FootMotion, feet_motion, foot_pose
 from stance.model.build import RobotModel
 from stance.rotations import J_theta, J_theta_dot, J_theta_inv
@@ -31,7 +32,7 @@ def dls_pinv(
     J: np.ndarray, threshold: float, max_damping: float
 ) -> tuple[np.ndarray, float, float]:
     """Damped pseudo-inverse (see module docstring). Returns (J^#, sigma_min, lambda^2)."""
-    U, s, Vt = np.linalg.svd(J, full_matrices=False)
+    U, s, Vt = small_linalg.svd(J, full_matrices=False)
     smin = float(s[-1])
     lam2 = 0.0
     if threshold > 0 and smin < threshold:

@@ -51,6 +51,7 @@ import pinocchio as pin
 import proxsuite
 
 from stance import dynamics as dyn
+from stance import small_linalg
 from stance.contact_wrench import RectangularSole
 from stance.control.bounds import joint_bounds, reach_bound
 from stance.control.law import LawOutput
@@ -426,18 +427,18 @@ def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, 
         P = _pinv(Jb.T)
     else:
         Aw = np.repeat(alpha, 6)[:, None] * Jb
-        P = Aw @ np.linalg.inv(Jb.T @ Aw)
+        P = Aw @ small_linalg.inv(Jb.T @ Aw)
     m = Jb.shape[0]
     if m == 6 or (alpha is not None and (alpha < 1e-6).any()):
         return P, np.zeros((m, 0))
-    _, s, Vt = np.linalg.svd(Jb.T)
+    _, s, Vt = small_linalg.svd(Jb.T)
     return P, Vt[int(np.sum(s > s[0] * 1e-12)) :].T
 
 
 def _pinv(a: np.ndarray) -> np.ndarray:
     """``np.linalg.pinv(a)`` of a real matrix (rcond 1e-15): the same operations, without
     its wrapper's overhead."""
-    u, s, vt = np.linalg.svd(a, full_matrices=False)
+    u, s, vt = small_linalg.svd(a, full_matrices=False)
     large = s > 1e-15 * np.max(s)
     s = np.divide(1, s, where=large, out=s)
     s[~large] = 0
