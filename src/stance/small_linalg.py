@@ -14,10 +14,13 @@ Only for real 2-D float64 arrays; anything else goes to numpy.linalg.
 
 from __future__ import annotations
 
+import importlib
+from typing import Any
+
 import numpy as np
 
 try:  # numpy's own LAPACK gufuncs (numpy 1.8 to 2.x)
-    from numpy.linalg import _umath_linalg as _lapack
+    _lapack: Any = importlib.import_module("numpy.linalg._umath_linalg")
 except ImportError:  # pragma: no cover - a numpy without it: the public functions
     _lapack = None
 

@@ -56,6 +56,7 @@ from stance.contact_wrench import RectangularSole
 from stance.control.bounds import joint_bounds, reach_bound
 from stance.control.law import LawOutput
 from stance.control.operational import OperationalSpaceController
+from stance.control.tasks import TaskCost
 from stance.legs import LegGeometry
 from stance.model.build import RobotModel
 from stance.rotations import rot_z as rotation_z
@@ -190,7 +191,7 @@ class QPLaw:
         rows, lo, hi = self._inequalities(q, v, terms, ct, contacts, G, N, f0, alpha)
         Hq = np.zeros((nx, nx))
         gq = np.zeros(nx)
-        tasks = _Tasks(Hq, gq)
+        tasks = TaskCost(Hq, gq)
         if st.objective == "joint":
             tasks.diagonal(np.arange(6, nv), cmd.u, 1.0)
         else:
@@ -222,7 +223,7 @@ class QPLaw:
             hit = self._tiled[key] = self.gains.tiled(k)
         return hit
 
-    def _tasks(self, tasks: _Tasks, q, v, cmd, contacts, t: float) -> None:
+    def _tasks(self, tasks: TaskCost, q, v, cmd, contacts, t: float) -> None:
         """The weighted tasks of the default objective (see the module docstring)."""
         robot, st, w = self.robot, self.settings, self.settings.weights
         feet = list(cmd.feet)
@@ -377,47 +378,6 @@ class QPLaw:
         p.x, p.y, p.z = np.array(res.x), np.array(res.y), np.array(res.z)
         p.status = "solved" if ok else str(res.info.status).split(".")[-1]
         return "solved" if ok else p.status
-
-
-class _Tasks:
-    """Accumulates ``sum_i w_i ((J a)_i - target_i)^2`` into the cost (Hq, gq) by index:
-    the same floating-point operations as a task over every column, zero-padded."""
-
-    def __init__(self, Hq: np.ndarray, gq: np.ndarray):
-        self.Hq, self.gq = Hq, gq
-
-    def block(self, cols: np.ndarray, J: np.ndarray, target: np.ndarray, weight) -> None:
-        """A task on the columns ``cols`` of a (J: rows x len(cols)); ``weight`` a float or
-        one per row."""
-        if isinstance(weight, float | int):
-            WJ, Wt = weight * J, weight * target
-        else:
-            W = np.asarray(weight, dtype=float)
-            WJ, Wt = W[:, None] * J, W * target
-        self.Hq[cols[:, None], cols] += J.T @ WJ
-        M = np.zeros((J.shape[0], self.Hq.shape[0]))  # the matrix-vector product of the
-        M[:, cols] = J  # padded rows (BLAS sums a short product in another order)
-        self.gq -= M.T @ Wt
-
-    def full(self, J: np.ndarray, target: np.ndarray, weight: float) -> None:
-        """A task on every acceleration (J: rows x nv); no internal force."""
-        nv = J.shape[1]
-        if nv == self.Hq.shape[0]:
-            self.Hq += J.T @ (weight * J)
-            self.gq -= J.T @ (weight * target)
-        else:
-            self.block(np.arange(nv), J, target, weight)
-
-    def diagonal(self, idx: np.ndarray, target: np.ndarray, weight: float) -> None:
-        """``weight * ||a[idx] - target||^2``: the identity task."""
-        self.Hq[idx, idx] += weight
-        self.gq[idx] -= weight * target
-
-    def add_diagonal(self, start: int, stop: int, weight: float) -> None:
-        """``weight`` added to the diagonal of Hq from ``start`` to ``stop`` (a
-        regularisation)."""
-        n = self.Hq.shape[0] + 1  # the diagonal's stride in the flat (contiguous) Hq
-        self.Hq.reshape(-1)[start * n : stop * n : n] += weight
 
 
 def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
