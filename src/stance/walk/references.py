@@ -25,6 +25,8 @@ these smooth (C2) references.
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 import pinocchio as pin
 
@@ -46,6 +48,24 @@ def bump(tau: float) -> float:
     return 64.0 * tau**3 * (1.0 - tau) ** 3
 
 
+def _steps_by_foot(steps: list[Footstep]) -> dict[str, tuple[list[int], list, list]]:
+    """Per foot, its steps' indices, lift-off and touch-down times, where they follow one
+    another (each lands before the next lifts): a step and a last landing are then found by
+    bisection instead of a pass over the walk (the same answers). A foot whose steps do not
+    is left out (the pass)."""
+    out: dict[str, tuple[list[int], list, list]] = {}
+    for foot in {s.foot for s in steps}:
+        ids = [i for i, s in enumerate(steps) if s.foot == foot]
+        lifts = [steps[i].t_lift for i in ids]
+        lands = [steps[i].t_land for i in ids]
+        ordered = all(a <= b for a, b in zip(lifts, lands, strict=True)) and all(
+            b < a for b, a in zip(lands, lifts[1:], strict=False)
+        )
+        if ordered:
+            out[foot] = (ids, lifts, lands)
+    return out
+
+
 class WalkReferences:
     def __init__(
         self,
@@ -63,6 +83,7 @@ class WalkReferences:
     ):
         self.robot, self.steps, self.start, self.t_end = robot, steps, start, t_end
         self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
+        self._by_foot = _steps_by_foot(steps)
         self._turns: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # see _turn
         self.height, self.floor_z, self.T = height, floor_z, T
         self.sole_size, self.clearance = sole_size, clearance
@@ -89,6 +110,11 @@ class WalkReferences:
     # ------------------------------------------------------------------ soles
     def _step_of(self, foot: str, t: float) -> tuple[int, Footstep] | None:
         """The step moving ``foot`` at t, if any."""
+        index = self._by_foot.get(foot)
+        if index is not None:  # the one step whose lift-off is the last before t
+            ids, lifts, lands = index
+            j = bisect.bisect_right(lifts, t) - 1
+            return (ids[j], self.steps[ids[j]]) if j >= 0 and t <= lands[j] else None
         for i, s in enumerate(self.steps):
             if s.foot == foot and s.t_lift <= t <= s.t_land:
                 return i, s
@@ -96,6 +122,11 @@ class WalkReferences:
 
     def _rest(self, foot: str, t: float) -> tuple[float, float, float]:
         """Where ``foot`` stands at t when not swinging: its last landing."""
+        index = self._by_foot.get(foot)
+        if index is not None:
+            ids, _, lands = index
+            j = bisect.bisect_right(lands, t)
+            return self.steps[ids[j - 1]].land if j else self.start[foot]
         pose = self.start[foot]
         for s in self.steps:
             if s.foot == foot and s.t_land <= t:
