@@ -42,6 +42,7 @@ falls back to the solution of the equalities alone (the inverse-dynamics law), n
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -50,10 +51,12 @@ import pinocchio as pin
 import proxsuite
 
 from stance import dynamics as dyn
+from stance import small_linalg
 from stance.contact_wrench import RectangularSole
 from stance.control.bounds import joint_bounds, reach_bound
 from stance.control.law import LawOutput
 from stance.control.operational import OperationalSpaceController
+from stance.control.tasks import TaskCost
 from stance.legs import LegGeometry
 from stance.model.build import RobotModel
 from stance.rotations import rot_z as rotation_z
@@ -139,6 +142,11 @@ class QPLaw:
         self.problem: Problem | None = None
         self._qp: Any = None  # proxsuite's dense QP, kept between ticks (warm start)
         self._shape: tuple[int, int, int] | None = None
+        self._legs = np.concatenate([robot.feet[f].leg_v for f in robot.feet])
+        self._arms = 6 + np.asarray(controller.other_joints, dtype=int)
+        self._tiled: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (gains, k) -> tiled
+        self._cones: tuple[Any, dict[str, np.ndarray]] = (None, {})  # (settings, U per foot)
+        self._a0 = np.zeros(robot.nv)
 
     # ------------------------------------------------------------------------ the tick
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, contacts: dyn.ContactSet):
@@ -171,36 +179,31 @@ class QPLaw:
         if self.load_share is None:
             return None
         alpha = np.array([self.load_share(f, t) for f in feet], dtype=float)
-        return None if np.all(alpha == alpha[0]) and alpha[0] > 0 else alpha
+        return None if (alpha == alpha[0]).all() and alpha[0] > 0 else alpha
 
     # ----------------------------------------------------------------------- the QP
+    # Every term below reads robot.data as :func:`stance.dynamics.contact_terms` leaves it:
+    # the placements, velocities, accelerations at a = 0 and joint Jacobians at (q, v), one
+    # pass of the kinematics a tick.
     def _build(self, q, v, cmd, terms, ct, contacts, G, N, f0, alpha) -> Problem:
         robot, st, w = self.robot, self.settings, self.settings.weights
         nv, nz = robot.nv, N.shape[1]
         nx = nv + nz
+        rows, lo, hi = self._inequalities(q, v, terms, ct, contacts, G, N, f0, alpha)
         Hq = np.zeros((nx, nx))
         gq = np.zeros(nx)
-
-        def task(cols, J, target, weight) -> None:
-            """Add sum weight_i ((J a)_i - target_i)^2 over the columns ``cols`` of a."""
-            M = np.zeros((J.shape[0], nx))
-            M[:, cols] = J
-            W = np.broadcast_to(np.asarray(weight, dtype=float), (J.shape[0],))
-            Hq[:] += M.T @ (W[:, None] * M)
-            gq[:] -= M.T @ (W * target)
-
+        tasks = TaskCost(Hq, gq)
         if st.objective == "joint":
-            task(np.arange(6, nv), np.eye(nv - 6), cmd.u, 1.0)
+            tasks.diagonal(np.arange(6, nv), cmd.u, 1.0)
         else:
-            self._tasks(task, q, v, cmd, contacts, self._t)
-        Hq[nv:, nv:] += w.internal_forces * np.eye(nz)
-        Hq[:nv, :nv] += 1e-12 * np.eye(nv)
+            self._tasks(tasks, q, v, cmd, contacts, self._t)
+        tasks.add_diagonal(nv, nx, w.internal_forces)
+        tasks.add_diagonal(0, nv, 1e-12)
         k = len(contacts.feet)
-        kp, kd = self.gains.tiled(k)
+        kp, kd = self._gains_tiled(k)
         A = np.zeros((6 * k, nx))
         A[:, :nv] = ct.Jc
         b = -(kd * ct.vc + kp * ct.ec) - ct.drift
-        rows, lo, hi = self._inequalities(q, v, terms, ct, contacts, G, N, f0, alpha)
         lb, ub = np.full(nx, -np.inf), np.full(nx, np.inf)
         lb[6:nv], ub[6:nv] = joint_bounds(
             q[7:],
@@ -213,32 +216,40 @@ class QPLaw:
         )
         return Problem(Hq, gq, A, b, rows, lo, hi, lb, ub)
 
-    def _tasks(self, task, q, v, cmd, contacts, t: float) -> None:
+    def _gains_tiled(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """``self.gains.tiled(k)``, kept (the gains are frozen)."""
+        key = (self.gains, k)
+        hit = self._tiled.get(key)
+        if hit is None:
+            hit = self._tiled[key] = self.gains.tiled(k)
+        return hit
+
+    def _tasks(self, tasks: TaskCost, q, v, cmd, contacts, t: float) -> None:
         """The weighted tasks of the default objective (see the module docstring)."""
         robot, st, w = self.robot, self.settings, self.settings.weights
         feet = list(cmd.feet)
         ref = feet[0]  # the controller's reference foot: its task is the torso's motion
         fc = cmd.feet[ref]
-        wt = [w.torso_horizontal] * 2 + [w.torso_height] + [w.torso_orientation] * 3
-        task(robot.feet[ref].leg_v, fc.Ja, fc.u_x - fc.drift, wt)
+        wt = np.array([w.torso_horizontal] * 2 + [w.torso_height] + [w.torso_orientation] * 3)
+        tasks.block(robot.feet[ref].leg_v, fc.Ja, fc.u_x - fc.drift, wt)
         world = self.references  # a walk's: the CoM and the swing feet in the world
         for f in feet[1:]:
             if f not in contacts.feet:
                 if world is None:
                     fc = cmd.feet[f]
-                    task(robot.feet[f].leg_v, fc.Ja, fc.u_x - fc.drift, w.swing_foot)
+                    tasks.block(robot.feet[f].leg_v, fc.Ja, fc.u_x - fc.drift, w.swing_foot)
                 else:
                     J, target = self._world_foot(q, v, f, t)
-                    task(np.arange(robot.nv), J, target, w.swing_foot)
+                    tasks.full(J, target, w.swing_foot)
         if world is not None and w.com > 0:
             J, target = self._com(q, v, t)
-            task(np.arange(robot.nv), J, target, w.com)
-        arms = 6 + np.asarray(self.controller.other_joints, dtype=int)
+            tasks.full(J, target, w.com)
+        arms = self._arms
         if len(arms):
-            task(arms, np.eye(len(arms)), cmd.u[arms - 6], w.arms)
-        legs = np.concatenate([robot.feet[f].leg_v for f in robot.feet])
+            tasks.diagonal(arms, cmd.u[arms - 6], w.arms)
+        legs = self._legs
         post = st.posture_kp * (self.q_posture[legs - 6] - q[legs + 1]) - st.posture_kd * v[legs]
-        task(legs, np.eye(len(legs)), post, w.posture)
+        tasks.diagonal(legs, post, w.posture)
 
     def _com(self, q, v, t: float) -> tuple[np.ndarray, np.ndarray]:
         """The CoM task: rows (2, nv) and the horizontal acceleration they must give (eq. 11
@@ -247,7 +258,7 @@ class QPLaw:
         g = self.controller.gains
         c_d, cd_d, cdd_d = self.references.com(t)
         J = pin.jacobianCenterOfMass(model, data, q)
-        pin.centerOfMass(model, data, q, v, np.zeros(model.nv))
+        pin.centerOfMass(model, data, q, v, self._a0)
         c, cd, drift = data.com[0], data.vcom[0], data.acom[0]
         target = cdd_d + g.kd * (cd_d - cd) + g.kp * (c_d - c) - drift
         return J[:2], target[:2]
@@ -260,9 +271,6 @@ class QPLaw:
         g = self.controller.gains
         fid = self.robot.feet[foot].contact_frame
         p_d, pd_d, pdd_d, yaw, yawd, yawdd = self.references.world_foot(foot, t)
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.computeJointJacobians(model, data, q)
-        pin.updateFramePlacements(model, data)
         J = pin.getFrameJacobian(model, data, fid, LWA)
         M = data.oMf[fid]
         vel = pin.getFrameVelocity(model, data, fid, LWA)
@@ -272,68 +280,86 @@ class QPLaw:
         w_d, wd_d = np.array([0.0, 0.0, yawd]), np.array([0.0, 0.0, yawdd])
         lin = pdd_d + g.kd * (pd_d - vel.linear) + g.kp * (p_d - M.translation) - acc.linear
         ang = wd_d + g.kd * (w_d - vel.angular) - g.kp * e_rot - acc.angular
-        return J, np.concatenate([lin, ang])
+        target = np.empty(6)
+        target[:3], target[3:] = lin, ang
+        return J, target
 
     def _inequalities(self, q, v, terms, ct, contacts, G, N, f0, alpha):
         """C (m, nx), l, u: wrench cones, torque limits, reach bounds."""
         robot, st = self.robot, self.settings
-        nz = N.shape[1]
-        C, lo, hi = [], [], []
-        pin.framesForwardKinematics(robot.model, robot.data, q)
-        mu = st.friction / np.sqrt(2.0)
-        for i, f in enumerate(contacts.feet):
-            foot = robot.description.foot(f)
-            X, Y = (0.5 * (1 - st.cop_margin) * x for x in foot.sole_size)
-            U = RectangularSole(X, Y, mu).face_matrix()
-            Mf = robot.data.oMf[robot.feet[f].sole_frame]
-            Mc = robot.data.oMf[robot.feet[f].contact_frame]
-            T = _to_sole(Mc.translation - Mf.translation, Mf.rotation)
-            UT = U @ T
-            rows = slice(6 * i, 6 * i + 6)
-            C.append(np.hstack([UT @ G[rows], UT @ N[rows]]))
-            bound = -UT @ f0[rows]
+        nv, nz, n = robot.nv, N.shape[1], robot.nv - 6
+        cones = [self._cone(f) for f in contacts.feet]
+        m = sum(len(U) for U in cones) + n + len(self.geoms)
+        C = np.empty((m, nv + nz))
+        lo, hi = np.full(m, -np.inf), np.empty(m)
+        data = robot.data
+        r0 = 0
+        for i, (f, U) in enumerate(zip(contacts.feet, cones, strict=True)):
+            Mf = data.oMf[robot.feet[f].sole_frame]
+            Mc = data.oMf[robot.feet[f].contact_frame]
+            UT = U @ _to_sole(Mc.translation - Mf.translation, Mf.rotation)
+            rows, block = slice(r0, r0 + len(U)), slice(6 * i, 6 * i + 6)
+            C[rows, :nv] = UT @ G[block]
+            C[rows, nv:] = UT @ N[block]
+            bound = -UT @ f0[block]
             share = 1.0 if alpha is None else alpha[i]
             bound[0] -= st.min_normal_force * st.weight * share  # -f_z <= -f_min
-            lo.append(np.full(len(bound), -np.inf))
-            hi.append(bound)
+            hi[rows] = bound
+            r0 += len(U)
         Jj = ct.Jc[:, 6:].T  # (n, 6k)
-        Hd = terms.H[6:] + np.diag(st.damping_step * terms.damping)[6:]
-        C.append(np.hstack([Hd - Jj @ G, -Jj @ N]))
+        Hd = terms.H[6:] + 0.0  # + diag(dt D) on the joints' diagonal (as H[6:] + diag)
+        Hd.reshape(-1)[6 :: nv + 1] += st.damping_step * terms.damping[6:]  # Hd[i, 6 + i]
+        rows = slice(r0, r0 + n)
+        C[rows, :nv] = Hd - Jj @ G
+        C[rows, nv:] = -Jj @ N
         c = terms.h[6:] - Jj @ f0
-        lo.append(-st.torque_limits - c)
-        hi.append(st.torque_limits - c)
+        lo[rows] = -st.torque_limits - c
+        hi[rows] = st.torque_limits - c
+        r0 += n
         for geom in self.geoms.values():
-            row, bound = self._reach_row(q, v, geom)
-            C.append(np.concatenate([row, np.zeros(nz)])[None])
-            lo.append(np.array([-np.inf]))
-            hi.append(np.array([bound]))
-        return np.vstack(C), np.concatenate(lo), np.concatenate(hi)
+            C[r0, :nv], hi[r0] = self._reach_row(geom)
+            C[r0, nv:] = 0.0
+            r0 += 1
+        return C, lo, hi
 
-    def _reach_row(self, q, v, geom: LegGeometry) -> tuple[np.ndarray, float]:
+    def _cone(self, foot: str) -> np.ndarray:
+        """U (17, 6) of the foot's sole (:mod:`stance.contact_wrench`), the friction pyramid
+        inscribed in the cone and the sole shrunk by the CoP margin; kept per settings."""
+        st = self.settings
+        if self._cones[0] is not st:
+            self._cones = (st, {})
+        U = self._cones[1].get(foot)
+        if U is None:
+            sole = self.robot.description.foot(foot).sole_size
+            X, Y = (0.5 * (1 - st.cop_margin) * x for x in sole)
+            U = self._cones[1][foot] = RectangularSole(
+                X, Y, st.friction / np.sqrt(2.0)
+            ).face_matrix()
+        return U
+
+    def _reach_row(self, geom: LegGeometry) -> tuple[np.ndarray, float]:
         """d_ddot = row a + offset for the leg's hip-to-ankle distance; the row and the bound
         it must stay below."""
         model, data = self.robot.model, self.robot.data
-        pin.forwardKinematics(model, data, q, v, np.zeros(model.nv))
-        pin.computeJointJacobians(model, data, q)
-        ph, pa = data.oMi[geom.hip_id], data.oMi[geom.ankle_id]
-        r = pa.translation - ph.translation
-        d = float(np.linalg.norm(r))
+        hip, ankle = geom.hip_id, geom.ankle_id
+        r = data.oMi[ankle].translation - data.oMi[hip].translation
+        d = math.sqrt(float(r @ r))  # np.linalg.norm's operations
         u = r / d
-        Jh = pin.getJointJacobian(model, data, geom.hip_id, LWA)[:3]
-        Ja = pin.getJointJacobian(model, data, geom.ankle_id, LWA)[:3]
-        vh, va = (pin.getVelocity(model, data, j, LWA).linear for j in (geom.hip_id, geom.ankle_id))
-        ah, aa = (
-            pin.getClassicalAcceleration(model, data, j, LWA).linear
-            for j in (geom.hip_id, geom.ankle_id)
+        Jh = pin.getJointJacobian(model, data, hip, LWA)[:3]
+        Ja = pin.getJointJacobian(model, data, ankle, LWA)[:3]
+        dv = (
+            pin.getVelocity(model, data, ankle, LWA).linear
+            - pin.getVelocity(model, data, hip, LWA).linear
         )
-        dv = va - vh
+        da = pin.getClassicalAcceleration(model, data, ankle, LWA).linear - (
+            pin.getClassicalAcceleration(model, data, hip, LWA).linear
+        )
         d_dot = float(u @ dv)
-        offset = float(u @ (aa - ah)) + (float(dv @ dv) - d_dot**2) / d
+        offset = float(u @ da) + (float(dv @ dv) - d_dot**2) / d
         st = self.settings
         d_max = (1.0 - st.reach_margin) * geom.reach
-        return u @ (Ja - Jh), reach_bound(
-            d, d_dot, d_max, st.reach_deceleration, st.period
-        ) - offset
+        bound = reach_bound(d, d_dot, d_max, st.reach_deceleration, st.period)
+        return u @ (Ja - Jh), bound - offset
 
     def _solve(self, p: Problem) -> str:
         nx, neq, nin = len(p.g), len(p.b), len(p.l)
@@ -349,7 +375,7 @@ class QPLaw:
             self._qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
         self._qp.solve()
         res = self._qp.results
-        ok = res.info.status == SOLVED and np.all(np.isfinite(res.x))
+        ok = res.info.status == SOLVED and np.isfinite(res.x).all()
         p.x, p.y, p.z = np.array(res.x), np.array(res.y), np.array(res.z)
         p.status = "solved" if ok else str(res.info.status).split(".")[-1]
         return "solved" if ok else p.status
@@ -359,15 +385,25 @@ def _wrench_maps(Jb: np.ndarray, alpha: np.ndarray | None) -> tuple[np.ndarray, 
     """P (6k, 6) with ``Jb^T P = I`` (share-weighted minimum norm) and N (6k, 6k - 6) a basis
     of the internal forces (none where a foot's share is 0)."""
     if alpha is None:
-        P = np.linalg.pinv(Jb.T)
+        P = _pinv(Jb.T)
     else:
         Aw = np.repeat(alpha, 6)[:, None] * Jb
-        P = Aw @ np.linalg.inv(Jb.T @ Aw)
+        P = Aw @ small_linalg.inv(Jb.T @ Aw)
     m = Jb.shape[0]
-    if m == 6 or (alpha is not None and np.any(alpha < 1e-6)):
+    if m == 6 or (alpha is not None and (alpha < 1e-6).any()):
         return P, np.zeros((m, 0))
-    _, s, Vt = np.linalg.svd(Jb.T)
+    _, s, Vt = small_linalg.svd(Jb.T)
     return P, Vt[int(np.sum(s > s[0] * 1e-12)) :].T
+
+
+def _pinv(a: np.ndarray) -> np.ndarray:
+    """``np.linalg.pinv(a)`` of a real matrix (rcond 1e-15): the same operations, without
+    its wrapper's overhead."""
+    u, s, vt = small_linalg.svd(a, full_matrices=False)
+    large = s > 1e-15 * np.max(s)
+    s = np.divide(1, s, where=large, out=s)
+    s[~large] = 0
+    return np.matmul(vt.T, np.multiply(s[:, None], u.T))
 
 
 def _to_sole(r: np.ndarray, R: np.ndarray) -> np.ndarray:
@@ -392,10 +428,18 @@ def _equalities_only(p: Problem) -> np.ndarray:
 
 
 def _active_rows(p: Problem, tol: float = 1e-7) -> int:
-    """How many inequalities (rows and box) sit on a bound at the solution."""
+    """How many inequalities (rows and box) sit on a bound at the solution (within
+    ``np.isclose(value, bound, atol=tol * (1 + |C x|))`` for the rows, ``atol=tol`` for
+    the box; infinite bounds never)."""
     x = p.x
     assert x is not None
     cx = p.C @ x
-    scale = 1.0 + np.abs(cx)
-    n = int(np.sum(np.isclose(cx, p.u, atol=tol * scale) | np.isclose(cx, p.l, atol=tol * scale)))
-    return n + int(np.sum(np.isclose(x, p.ub, atol=tol) | np.isclose(x, p.lb, atol=tol)))
+    atol = tol * (1.0 + np.abs(cx))
+    n = int(np.count_nonzero(_close(cx, p.u, atol) | _close(cx, p.l, atol)))
+    return n + int(np.count_nonzero(_close(x, p.ub, tol) | _close(x, p.lb, tol)))
+
+
+def _close(x: np.ndarray, bound: np.ndarray, atol) -> np.ndarray:
+    """``np.isclose(x, bound, atol=atol)`` (rtol 1e-5) for finite x, without its overhead:
+    an infinite bound is never close (and x - bound is then infinite, never NaN)."""
+    return (np.abs(x - bound) <= atol + 1e-5 * np.abs(bound)) & np.isfinite(bound)

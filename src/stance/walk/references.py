@@ -25,6 +25,8 @@ these smooth (C2) references.
 
 from __future__ import annotations
 
+import bisect
+
 import numpy as np
 import pinocchio as pin
 
@@ -46,6 +48,24 @@ def bump(tau: float) -> float:
     return 64.0 * tau**3 * (1.0 - tau) ** 3
 
 
+def _steps_by_foot(steps: list[Footstep]) -> dict[str, tuple[list[int], list, list]]:
+    """Per foot, its steps' indices, lift-off and touch-down times, where they follow one
+    another (each lands before the next lifts): a step and a last landing are then found by
+    bisection instead of a pass over the walk (the same answers). A foot whose steps do not
+    is left out (the pass)."""
+    out: dict[str, tuple[list[int], list, list]] = {}
+    for foot in {s.foot for s in steps}:
+        ids = [i for i, s in enumerate(steps) if s.foot == foot]
+        lifts = [steps[i].t_lift for i in ids]
+        lands = [steps[i].t_land for i in ids]
+        ordered = all(a <= b for a, b in zip(lifts, lands, strict=True)) and all(
+            b < a for b, a in zip(lands, lifts[1:], strict=False)
+        )
+        if ordered:
+            out[foot] = (ids, lifts, lands)
+    return out
+
+
 class WalkReferences:
     def __init__(
         self,
@@ -62,6 +82,9 @@ class WalkReferences:
         preview: float = 1.6,
     ):
         self.robot, self.steps, self.start, self.t_end = robot, steps, start, t_end
+        self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
+        self._by_foot = _steps_by_foot(steps)
+        self._turns: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # see _turn
         self.height, self.floor_z, self.T = height, floor_z, T
         self.sole_size, self.clearance = sole_size, clearance
         model, data = robot.model, robot.data
@@ -87,11 +110,15 @@ class WalkReferences:
         self.com_x, self.zmp_x = com_from_zmp(gains, zmp[:, 0], np.array([c0[0], 0, 0]))
         self.com_y, self.zmp_y = com_from_zmp(gains, zmp[:, 1], np.array([c0[1], 0, 0]))
         self.zmp_ref = zmp
-        self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
 
     # ------------------------------------------------------------------ soles
     def _step_of(self, foot: str, t: float) -> tuple[int, Footstep] | None:
         """The step moving ``foot`` at t, if any."""
+        index = self._by_foot.get(foot)
+        if index is not None:  # the one step whose lift-off is the last before t
+            ids, lifts, lands = index
+            j = bisect.bisect_right(lifts, t) - 1
+            return (ids[j], self.steps[ids[j]]) if j >= 0 and t <= lands[j] else None
         for i, s in enumerate(self.steps):
             if s.foot == foot and s.t_lift <= t <= s.t_land:
                 return i, s
@@ -99,6 +126,11 @@ class WalkReferences:
 
     def _rest(self, foot: str, t: float) -> tuple[float, float, float]:
         """Where ``foot`` stands at t when not swinging: its last landing."""
+        index = self._by_foot.get(foot)
+        if index is not None:
+            ids, _, lands = index
+            j = bisect.bisect_right(lands, t)
+            return self.steps[ids[j - 1]].land if j else self.start[foot]
         pose = self.start[foot]
         for s in self.steps:
             if s.foot == foot and s.t_land <= t:
@@ -131,6 +163,10 @@ class WalkReferences:
 
     def sole(self, foot: str, t: float) -> tuple[np.ndarray, float]:
         """The sole's centre (3,) [m] and its yaw [rad] at t (world)."""
+        p, yaw = self._memoized(("sole", foot, t), lambda: self._sole(foot, t))
+        return p.copy(), yaw
+
+    def _sole(self, foot: str, t: float) -> tuple[np.ndarray, float]:
         hit = self._step_of(foot, t)
         if hit is None:
             x, y, yaw = self._rest(foot, t)
@@ -153,10 +189,20 @@ class WalkReferences:
         return p.copy(), yaw
 
     def _contact_frame(self, foot: str, t: float) -> tuple[np.ndarray, float]:
-        p, yaw = self.sole(foot, t)
-        R = np.eye(3)
-        R[:2, :2] = rotation(yaw)
-        return p + R @ self.tip[foot], yaw
+        p, yaw = self._memoized(("sole", foot, t), lambda: self._sole(foot, t))
+        return p + self._turn(yaw)[1] @ self.tip[foot], yaw
+
+    def _turn(self, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+        """``rotation(yaw)`` (2, 2) and the same about z (3, 3), kept per yaw (a foot on the
+        floor keeps its yaw for a whole phase)."""
+        hit = self._turns.get(yaw)
+        if hit is None:
+            if len(self._turns) > 64:
+                self._turns.clear()
+            R = np.eye(3)
+            R[:2, :2] = rotation(yaw)
+            hit = self._turns[yaw] = (rotation(yaw), R)
+        return hit
 
     # ------------------------------------------------------------------ ZMP, CoM, torso
     def zmp_reference(self, t: float) -> np.ndarray:
@@ -182,6 +228,10 @@ class WalkReferences:
 
     def com(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The CoM's position, velocity, acceleration (3,) each at t (world)."""
+        c, cd, cdd = self._memoized(("com", "", t), lambda: self._com(t))
+        return c.copy(), cd.copy(), cdd.copy()
+
+    def _com(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         k = int(min(max(t, 0.0) // self.T, len(self.times) - 2))
         tau = min(max(t - self.times[k], 0.0), self.T)
         out = []
@@ -199,7 +249,9 @@ class WalkReferences:
         return np.array([cx, cy, self.c0[2]]), np.array([vx, vy, 0.0]), np.array([ax, ay, 0.0])
 
     def _heading(self, t: float) -> float:
-        return 0.5 * sum(self.sole(f, t)[1] for f in self.start)
+        return 0.5 * sum(
+            self._memoized(("sole", f, t), lambda f=f: self._sole(f, t))[1] for f in self.start
+        )
 
     def torso(self, t: float) -> tuple[np.ndarray, float]:
         """The torso's position (3,) and heading at t (world)."""
@@ -207,28 +259,38 @@ class WalkReferences:
         return p.copy(), yaw
 
     def _torso(self, t: float) -> tuple[np.ndarray, float]:
-        c, _, _ = self.com(t)
+        c = self._memoized(("com", "", t), lambda: self._com(t))[0]
         yaw = self._heading(t)
-        xy = c[:2] - rotation(yaw) @ self.offset
+        xy = c[:2] - self._turn(yaw)[0] @ self.offset
         return np.array([xy[0], xy[1], self.torso0[2]]), yaw
 
     # ------------------------------------------------------------------ for the controller
     def _relative_pose(self, foot: str, t: float) -> np.ndarray:
-        p_t, yaw_t = self.torso(t)
-        p_f, yaw_f = self.contact_frame(foot, t)
-        R = rotation(yaw_t)
-        rel = np.concatenate([R.T @ (p_f[:2] - p_t[:2]), [p_f[2] - p_t[2]]])
-        return np.concatenate([rel, [0.0, 0.0, yaw_f - yaw_t]])
+        p_t, yaw_t = self._memoized(("torso", "", t), lambda: self._torso(t))
+        p_f, yaw_f = self._memoized(("frame", foot, t), lambda: self._contact_frame(foot, t))
+        out = np.zeros(6)  # (position, rpy) relative to the torso, its axes
+        out[:2] = self._turn(yaw_t)[0].T @ (p_f[:2] - p_t[:2])
+        out[2] = p_f[2] - p_t[2]
+        out[5] = yaw_f - yaw_t
+        return out
 
     def relative(self, foot: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """The foot's desired pose relative to the torso (position, rpy), its rate and its
         acceleration at t."""
+        out = self._memoized(("relative", foot, t), lambda: self._relative(foot, t))
+        return out[0].copy(), out[1].copy(), out[2].copy()
+
+    def _relative(self, foot: str, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         a, b, c = (self._relative_pose(foot, t + d) for d in (-FD, 0.0, FD))
         return b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2
 
     def world_foot(self, foot: str, t: float):
         """The foot's contact frame in the world at t: position, velocity, acceleration (3,)
         each and yaw, yaw rate, yaw acceleration (central differences)."""
+        p, pd, pdd, *yaw = self._memoized(("world", foot, t), lambda: self._world_foot(foot, t))
+        return (p.copy(), pd.copy(), pdd.copy(), *yaw)
+
+    def _world_foot(self, foot: str, t: float):
         (a, ya), (b, yb), (c, yc) = (self.contact_frame(foot, t + d) for d in (-FD, 0.0, FD))
         return (
             b,
