@@ -51,8 +51,9 @@ def _parse(src: str) -> dict[str, object]:
     except OSError as exc:
         raise PoseFileError(f"{src}: cannot read it ({exc.strerror})") from None
     except UnicodeDecodeError:
-        bad = text_position(Path(src).read_bytes())
-        where = f"{bad[0]}: byte 0x{Path(src).read_bytes()[bad[1]]:02X}" if bad else "a byte"
+        data = Path(src).read_bytes()
+        bad = text_position(data)
+        where = f"{bad[0]}: byte 0x{data[bad[1]]:02X}" if bad else "a byte"
         raise PoseFileError(f"{src}: {where} is not UTF-8 text (valid: TOML)") from None
     except (tomllib.TOMLDecodeError, RecursionError) as exc:
         raise PoseFileError(f"{src}: not valid TOML: {exc}") from None

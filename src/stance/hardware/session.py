@@ -9,12 +9,14 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from stance.errors import DescriptionError
 from stance.hardware import options as o
 from stance.hardware.bus import Bus
 from stance.hardware.servo_map import ServoMap
-from stance.model.description import RobotDescription, load_description
+from stance.model.description import RobotDescription, load_description, parse_description
+from stance.tomlfile import read_toml
 
 EXIT_CODES = (
     "exit codes: 0 done; 1 the run failed (a servo fault or unfit servo, a servo that does not "
@@ -27,17 +29,18 @@ EXIT_CODES = (
 
 def servo_description(path) -> RobotDescription:
     """The robot file of a robot with servos: a GRyMA table with its servo map. A robot file
-    that points to a URDF has none, and says so in one line."""
-    from stance.model.build import load_robot
-
-    info = load_robot(path)
-    if not isinstance(info, RobotDescription):
+    that points to a URDF has none, and says so in one line (before its URDF is read)."""
+    if path is None:
+        return load_description(None)
+    data = read_toml(Path(path), DescriptionError, "robot file", "a path to a .toml robot file")
+    table = data.get("robot")
+    if isinstance(table, dict) and "urdf" in table:
         raise DescriptionError(
             f"{path}: robot.urdf: a URDF robot file has no servo map; the servo "
             "commands (robot play, emulate, scan, ...) need a GRyMA robot file with "
             "[servo_bus] and [[servo]] tables (valid: e.g. the shipped robots/bioloid.toml)"
         )
-    return load_description(path)
+    return parse_description(data, source=str(path))
 
 
 def robot(args: argparse.Namespace) -> tuple[RobotDescription, ServoMap]:
