@@ -174,17 +174,22 @@ def test_walk_options_reach_the_plan(capsys, tmp_path):
     assert not (tmp_path / "x").exists()
 
 
-def test_a_walks_last_row_is_no_outlier_and_its_two_zmps_agree():
-    """The references' central differences at t_end stayed inside the planned CoM: the
-    last row's torques and ZMP follow the rows before (a clamped CoM once made the law's
-    acceleration spike there, 0.80 against 0.21 N m, and the ZMP leave the support by 53
-    mm); the wrenches' ZMP and the centroidal one (issue 18) agree over the whole walk
+@pytest.mark.parametrize("after", [0.0, 0.3])
+def test_a_walks_end_is_no_outlier_and_its_two_zmps_agree(after):
+    """The references' central differences at the run's end, and after the walk when the
+    run goes on (``after`` [s]), stay inside the planned CoM: the last rows' torques and
+    ZMP follow the rows before (a CoM clamped beyond its last sample once made the law's
+    acceleration spike there, 0.80 against 0.21 N m, and the ZMP leave the support by
+    53 mm); the wrenches' ZMP and the centroidal one (issue 18) agree over the whole walk
     (measured 0.02 mm)."""
-    run = walk(walk_steps=3, law="inverse-dynamics")
+    s = load_scenario("walk").with_overrides(walk_steps=3, law="inverse-dynamics")
+    end = walk_duration(gait_of(s))
+    run = walk(walk_steps=3, law="inverse-dynamics", duration=end + after)
     log, m = run.log, run.summary
     assert m["completed"] and not m["fell"]
     tau = np.abs(log["tau"]).max(axis=1)
-    assert tau[-1] <= 1.01 * tau[-50:-1].max()
-    assert abs(log["zmp_margin"][-1] - log["zmp_margin"][-2]) < 1e-4
+    k = int(round(end / s.dt))
+    assert tau[k - 50 :].max() <= 1.01 * tau[k - 50 : k].max()
+    assert np.abs(np.diff(log["zmp_margin"][k - 50 :])).max() < 1e-4
     assert m["zmp_inside_support"] and m["contacts_feasible"]
     assert m["zmp_centroidal_max_diff_m"] < 0.5e-3

@@ -130,6 +130,7 @@ def plan(robot: RobotModel, q0: np.ndarray, s: Scenario) -> Plan:
         size,
         gait.clearance,
         s.walk_preview,
+        horizon=s.duration,
     )
     feet = tuple(robot.feet)
     phases, load = [Phase(0.0, feet)], {f: [(0.0, 1.0)] for f in feet}

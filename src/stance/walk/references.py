@@ -80,7 +80,9 @@ class WalkReferences:
         sole_size: dict[str, tuple[float, float]],
         clearance: float,
         preview: float = 1.6,
+        horizon: float = 0.0,
     ):
+        """``horizon`` [s]: the run's duration, when it goes on after the walk's ``t_end``."""
         self.robot, self.steps, self.start, self.t_end = robot, steps, start, t_end
         self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
         self._by_foot = _steps_by_foot(steps)
@@ -99,11 +101,12 @@ class WalkReferences:
             Ms, Mc = data.oMf[ids.sole_frame], data.oMf[ids.contact_frame]
             self.tip[f] = Ms.rotation.T @ (Mc.translation - Ms.translation)
         self.detour = {i: self._detour(s) for i, s in enumerate(steps)}
-        # two samples past the end, so that the central differences of the references at
-        # t_end (relative, world_foot: t_end + FD) stay inside the planned CoM (a clamped
-        # CoM there made its acceleration spike on the last row); the preview control is
-        # causal and holds the reference past its end, so the samples before are unchanged
-        n = int(np.ceil(t_end / T)) + 3
+        # the CoM planned to the run's end (or the walk's, the later) and two samples past
+        # it, so that every reference a run asks for, central differences included (t +
+        # FD), lies inside the plan: a CoM clamped beyond its last sample made the law's
+        # acceleration spike there. The preview control is causal and holds the ZMP
+        # reference after the walk, so the samples before are unchanged.
+        n = int(np.ceil(max(t_end, horizon) / T)) + 3
         self.times = np.arange(n) * T
         zmp = np.array([self.zmp_reference(t) for t in self.times])
         gains = preview_gains(T, c0[2] - floor_z, preview)
