@@ -162,3 +162,54 @@ def test_a_signal_a_library_mishandles_still_leaves_nothing(library, tmp_path, c
     rc = main([*argv, "--out", str(out)])
     assert_refused(rc, capsys.readouterr().err, 143, "terminated by SIGTERM")
     assert _siblings(tmp_path) == []
+    # the signal ended that command and nothing after it: a process that goes on to write
+    # an output (a test session's next test did) is not stopped by a stale note of it
+    from stance.errors import pending_signal, raise_if_signalled
+
+    assert pending_signal() is None
+    raise_if_signalled()
+
+
+def test_a_signal_another_thread_takes_while_the_folder_is_made_leaves_nothing(
+    tmp_path, capsys, monkeypatch
+):
+    """The kernel gives a process's signal to any thread that does not block it (OpenBLAS's
+    workers, here a helper's) and Python runs the handler in the main thread at once, mask
+    or no mask: seen as a temporary folder left behind when SIGTERM came as it was made.
+    The signal comes from another thread just after the folder exists, before it is noted:
+    the hold defers it, and the run is cleaned up (exit 143, nothing left)."""
+    import tempfile
+    import threading
+
+    from stance.cli import main
+
+    go, sent = threading.Event(), threading.Event()
+
+    def sender() -> None:
+        go.wait(60)
+        os.kill(os.getpid(), signal.SIGTERM)
+        sent.set()
+
+    real_mkdtemp = tempfile.mkdtemp
+
+    def mkdtemp(*args, **kwargs):
+        made = real_mkdtemp(*args, **kwargs)
+        go.set()
+        assert sent.wait(60)
+        from stance.errors import pending_signal
+
+        deadline = time.monotonic() + 60
+        while pending_signal() is None:  # the handler runs in this thread, here
+            assert time.monotonic() < deadline, "the signal's handler never ran"
+            time.sleep(0.001)
+        return made
+
+    thread = threading.Thread(target=sender, daemon=True)
+    thread.start()
+    monkeypatch.setattr(tempfile, "mkdtemp", mkdtemp)
+    out = tmp_path / "run"
+    argv = ["simulate", "--quiet", "--no-figures", "--duration", "0.02", "--tf", "0.02"]
+    rc = main([*argv, "--out", str(out)])
+    thread.join(60)
+    assert_refused(rc, capsys.readouterr().err, 143, "terminated by SIGTERM")
+    assert _siblings(tmp_path) == []

@@ -21,7 +21,15 @@ import threading
 from collections.abc import Iterator, Sequence
 from typing import NoReturn
 
-from stance.errors import StanceError, Terminated, clear_signals, note_signal, pending_signal
+from stance.errors import (
+    StanceError,
+    Terminated,
+    clear_signals,
+    defer_signal,
+    note_signal,
+    pending_signal,
+    signals_held,
+)
 
 EXIT_CODES = (
     "exit codes: 0 done; 1 the run failed (divergence, servo fault, bus too slow); "
@@ -115,10 +123,14 @@ def one_line(text: str) -> str:
 
 def _on_signal(signum: int, frame: object) -> None:
     note_signal(signum)
+    if signum != signal.SIGINT:
+        for sig in _SIGNALS:  # a second SIGTERM or SIGHUP must not interrupt the clean-up
+            signal.signal(sig, signal.SIG_IGN)
+    if signals_held():  # raised when the hold ends (stance.errors.hold_signals)
+        defer_signal(signum)
+        return
     if signum == signal.SIGINT:
         raise KeyboardInterrupt
-    for sig in _SIGNALS:  # a second SIGTERM or SIGHUP must not interrupt the clean-up
-        signal.signal(sig, signal.SIG_IGN)
     raise Terminated(signum)
 
 
@@ -154,6 +166,16 @@ def _signalled(signum: int) -> int:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    try:
+        return _run(args)
+    finally:
+        # the signals noted while the command ran are its exit code now: none is left to
+        # stop what the caller does next (an output committed after main returned, in a
+        # process that runs commands in turn, such as a test session)
+        clear_signals()
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         with _signals_unwind():
             rc = int(args.func(args) or 0)

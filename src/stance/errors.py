@@ -87,6 +87,7 @@ def pending_signal() -> int | None:
 
 def clear_signals() -> None:
     _PENDING.clear()
+    _DEFERRED.clear()
 
 
 def raise_if_signalled() -> None:
@@ -119,20 +120,35 @@ class OptionError(StanceError):
 
 @contextlib.contextmanager
 def hold_signals() -> Iterator[None]:
-    """Hold SIGINT, SIGTERM and SIGHUP in the main thread (delivered on exit): for the few
-    statements that must not be cut apart (creating a temporary folder and taking note of
-    it)."""
-    import signal
-    import threading
+    """Hold SIGINT, SIGTERM and SIGHUP (raised when the hold ends): for the few statements
+    that must not be cut apart (creating a temporary folder and taking note of it).
 
-    held = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
-    main = threading.current_thread() is threading.main_thread()
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, held) if main else None
+    A signal mask cannot do this: the kernel delivers a process's signal to any thread that
+    does not block it (OpenBLAS's workers among them) and Python then runs the handler in
+    the main thread all the same. So the CLI's handler (:func:`stance.cli._on_signal`) asks
+    :func:`signals_held`: while held it only notes the signal, and the hold's end raises it."""
+    _HOLDS.append(1)
     try:
         yield
     finally:
-        if old is not None:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        _HOLDS.pop()
+        if not _HOLDS and _DEFERRED:
+            sig = _DEFERRED[0]
+            _DEFERRED.clear()
+            raise KeyboardInterrupt if sig == 2 else Terminated(sig)
+
+
+_HOLDS: list[int] = []  # one entry per hold_signals() open in this process
+_DEFERRED: list[int] = []  # signals that arrived while held
+
+
+def signals_held() -> bool:
+    return bool(_HOLDS)
+
+
+def defer_signal(signum: int) -> None:
+    """A signal that arrived while held: raised when the hold ends."""
+    _DEFERRED.append(signum)
 
 
 class ClusterError(StanceError):

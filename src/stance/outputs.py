@@ -449,10 +449,14 @@ def atomic_file(
     survived (an interrupted play still writes its log of what was sent)."""
     target = check_output_file(path, flag, overwrite=overwrite, recognise=recognise)
     remove_stale(target.parent, target.name)
-    fd, name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.tmp-{os.getpid()}-")
-    os.close(fd)
-    tmp = Path(name)
+    tmp: Path | None = None
     try:
+        with hold_signals():  # a signal now would leave the file behind
+            fd, name = tempfile.mkstemp(
+                dir=target.parent, prefix=f".{target.name}.tmp-{os.getpid()}-"
+            )
+            tmp = Path(name)
+        os.close(fd)
         yield tmp
         check_output_file(path, flag, overwrite=overwrite, recognise=recognise)
         try:
@@ -462,12 +466,14 @@ def atomic_file(
         os.chmod(tmp, mode)
         os.replace(tmp, target)
     except OSError as exc:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise OutputWriteError(
             f"{flag} {path}: writing failed ({exc.strerror or exc}); nothing was replaced"
         ) from None
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        if tmp is not None:
+            tmp.unlink(missing_ok=True)
         raise
 
 
