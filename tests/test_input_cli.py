@@ -7,13 +7,9 @@ the issue exit 2 at once, also in a process limited to 4 GiB of address space.
 
 from __future__ import annotations
 
-import resource
-import subprocess
-import sys
-import time
-
 import pytest
 
+from capped_child import PEAK_RSS_BOUND, run_capped
 from input_cases import assert_refused
 from stance.budgets import MAX_RUNS, MAX_STEPS
 from stance.cli import EXIT_CODES, build_parser, main
@@ -96,21 +92,25 @@ def test_dt_is_not_refused_where_nothing_integrates(capsys):
     assert rc in (0, 1) and cap.err == "" and "feasible" in cap.out  # a verdict, not a refusal
 
 
-def test_refusals_are_immediate():
-    """The blow-up cases refuse before allocating: well under a second in this process."""
+def test_refusals_allocate_nothing_large():
+    """The blow-up cases refuse before allocating: in this process, what Python and numpy
+    allocate while each command runs peaks under 64 MiB (tracemalloc sees numpy's arrays;
+    the refused requests would need 8 GB and more). Not timed: a loaded machine stretches
+    any duration (issue 22)."""
+    import tracemalloc
+
     for argv in (
         [*SIM, "--dt", "1e-9"],
         ["sweep", "--dx", "0:1:100000", "--dy", "0"],
         ["sweep", "--dx", "0:1:1000000000000"],
     ):
-        t0 = time.perf_counter()
-        assert main(argv) == 2
-        assert time.perf_counter() - t0 < 1.0, argv
-
-
-def _limit_address_space() -> None:  # in the child, before exec
-    limit = 4 << 30  # [bytes] 4 GiB; the imports (numpy, pinocchio, MuJoCo) take ~0.4 GiB
-    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
+        tracemalloc.start()
+        try:
+            assert main(argv) == 2
+            peak = tracemalloc.get_traced_memory()[1]
+        finally:
+            tracemalloc.stop()
+        assert peak < 64 << 20, (argv, peak)
 
 
 @pytest.mark.parametrize(
@@ -123,30 +123,17 @@ def _limit_address_space() -> None:  # in the child, before exec
     ids=["simulate-dt-1e-9", "sweep-100k", "check-tf-3600"],
 )
 def test_blow_ups_exit_2_under_4_gib(argv, needle, tmp_path):
-    t0 = time.perf_counter()
-    r = subprocess.run(
-        [sys.executable, "-m", "stance.cli", *argv],
-        capture_output=True,
-        text=True,
-        cwd=tmp_path,
-        preexec_fn=_limit_address_space,
-        timeout=60,
-    )
-    wall = time.perf_counter() - t0
-    assert_refused(r.returncode, r.stderr, 2, needle)
-    assert "MemoryError" not in r.stderr and list(tmp_path.iterdir()) == []
-    print(f"{argv[0]}: exit 2 in {wall:.2f} s with the interpreter's start")
+    """In a child capped at 4 GiB of address space: exit 2, the line, nothing written, and
+    the child's peak memory that of its imports (:mod:`capped_child` says why)."""
+    child = run_capped(argv, cwd=tmp_path)
+    assert_refused(child.returncode, child.stderr, 2, needle)
+    assert "MemoryError" not in child.stderr and list(tmp_path.iterdir()) == []
+    assert child.peak_rss < PEAK_RSS_BOUND, child.peak_rss
 
 
 def test_the_4_gib_limit_is_workable():
     """The limit is not what refuses: a real (short) run completes under it."""
-    r = subprocess.run(
-        [sys.executable, "-m", "stance.cli", "check", "--tf", "0.1", "--dx", "0.01"],
-        capture_output=True,
-        text=True,
-        preexec_fn=_limit_address_space,
-        timeout=120,
-    )
+    r = run_capped(["check", "--tf", "0.1", "--dx", "0.01"])
     assert r.returncode in (0, 1) and r.stderr == "" and "feasible" in r.stdout, r.stderr
 
 

@@ -5,14 +5,11 @@ from __future__ import annotations
 
 import os
 import re
-import resource
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pytest
 
+from capped_child import PEAK_RSS_BOUND, run_capped
 from stance.cli import main
 from stance.model.description import default_robot_path
 
@@ -308,28 +305,15 @@ BUDGET_CASES = [
 ]
 
 
-def _limit_address_space() -> None:  # runs in the child before exec
-    four_gib = 4 << 30
-    resource.setrlimit(resource.RLIMIT_AS, (four_gib, four_gib))
-
-
 @pytest.mark.parametrize(
     ("extra", "match"), BUDGET_CASES, ids=[" ".join(c[0]) for c in BUDGET_CASES]
 )
-def test_blow_ups_exit_2_at_once_under_4_gib(write_trajectory, extra, match) -> None:
-    """Rows are computed from duration x rate before anything is allocated. The time limit is
-    on the child's CPU (interpreter start included), not its wall time, which a loaded CI
-    machine stretches."""
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t0 = time.monotonic()
-    proc = subprocess.run(
-        [sys.executable, "-m", "stance.cli", "robot", "play", str(write_trajectory()), "--dry-run",
-         *extra],
-        capture_output=True, text=True, timeout=60, preexec_fn=_limit_address_space,
-    )  # fmt: skip
-    wall = time.monotonic() - t0
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    assert proc.returncode == 2, proc.stderr
-    assert "Traceback" not in proc.stderr and re.search(match, proc.stderr), proc.stderr
-    assert cpu < 1.0 and wall < 10.0, (cpu, wall)
+def test_blow_ups_exit_2_before_allocating_under_4_gib(write_trajectory, extra, match) -> None:
+    """Rows are computed from duration x rate before anything is allocated: under a 4 GiB
+    address-space cap the child exits 2 with the message, and its peak memory is the
+    interpreter's and the imports' (:mod:`capped_child` says why the bound is what it is).
+    Not timed: a loaded machine stretches any duration (issue 22)."""
+    child = run_capped(["robot", "play", str(write_trajectory()), "--dry-run", *extra])
+    assert child.returncode == 2, child.stderr
+    assert "Traceback" not in child.stderr and re.search(match, child.stderr), child.stderr
+    assert child.peak_rss < PEAK_RSS_BOUND, child.peak_rss
