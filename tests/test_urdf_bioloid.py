@@ -1,20 +1,20 @@
 """The Bioloid's own URDF export, loaded back through the URDF path (issue 14), gives the six
 runs of the README's table: the numbers recorded in ``fixtures/paper_runs_before.json`` (the
-same ones tests/test_paper_runs.py holds the GRyMA file to), to 1e-9.
+same ones tests/test_paper_runs.py holds the GRyMA file to).
 
 Pinocchio's URDF parser orders the joints depth-first with the children of a link by name
 (left leg, left arm, right leg, right arm), not in the paper's order 1..18, so the traces of
 joint arrays are compared by joint name; the paper's ``initial.q`` is mapped by name too
 (:func:`stance.run.setup.scenario_q_for`).
 
-One run does not hold 1e-9 to the end: MuJoCo under the inverse-dynamics law. Its states
-equal the GRyMA run's to 1e-13 (the joint order changes the order of Pinocchio's sums, and
-the parser's inertias differ from the table's by an ulp) until t = 0.589 s, where one step
-jumps the difference to 3e-11 (a discrete change, MuJoCo's contact set or the law's damping
-switch, taken on one side of its threshold) and the states then differ by up to 7e-7 rad;
-torques by up to 3e-5 N m; ``contact_orientation_error_max_rad`` ends 1.0e-8 rad from the
-recorded number. That run is held to 1e-9 over its first 0.55 s (the traces), and beyond
-to the same outcome: completion, ZMP inside, every event's kind and time.
+Held to the recording as the GRyMA file is (``recorded_runs``): to 1e-9 before the run's
+first event, to the physical scale over the whole run. One run is not bit-equal past a
+switch: MuJoCo under the inverse-dynamics law. Its states equal the GRyMA run's to 1e-13
+(the joint order changes the order of Pinocchio's sums, and the parser's inertias differ
+from the table's by an ulp) until t = 0.589 s, after its first event at 0.57 s, where one
+step jumps the difference to 3e-11 (a discrete change, MuJoCo's contact set or the law's
+damping switch, taken on one side of its threshold) and the states then differ by up to
+7e-7 rad, torques by up to 3e-5 N m: the same spread as between CPUs.
 """
 
 from __future__ import annotations
@@ -23,11 +23,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from recorded_runs import RUNS, assert_reproduces, legacy_scenario, sampled, step_for
 from stance.model.build import RobotModel
 from stance.model.description import default_robot_path
 from stance.model.export import to_urdf
 from stance.sim import simulate
-from test_paper_runs import NUMBER, REDEFINED, RUNS, TOL, _flat, _legacy
 
 FEET = """
 [[foot]]
@@ -87,55 +87,21 @@ def test_the_urdf_robot_is_the_gryma_robot(robot, urdf_bioloid):
             assert robot.data.oMf[a] == u.data.oMf[b]
 
 
-SWITCHES = {"inverse-dynamics/mujoco/torque": 0.55}  # [s] 1e-9 holds until then (above)
-
-
 @pytest.mark.parametrize("key", sorted(RUNS))
 def test_urdf_bioloid_reproduces_the_recorded_runs(robot, urdf_bioloid, key):
-    expected = RUNS[key]
-    law, engine, actuation = key.split("/")
-    step = "compiled" if (law, engine, actuation) == ("paper", "stance", "torque") else "python"
-    from stance.fast import library
-
-    if step == "compiled" and not library.available():
-        step = "python"
-    s = _legacy(key).with_overrides(robot=urdf_bioloid.description.source)
-    run = simulate(s, urdf_bioloid, step=step)
+    s = legacy_scenario(key).with_overrides(robot=urdf_bioloid.description.source)
+    run = simulate(s, urdf_bioloid, step=step_for(key))
     assert run.summary["initial_posture"] == "initial.q"
-    got = run.summary
-    until = SWITCHES.get(key)
-    for name, value in expected.items():
-        if name in ("events", "trace") or name in REDEFINED:
-            continue
-        if not isinstance(value, int | float | list | dict) or isinstance(value, bool):
-            assert got[name] == value, name
-            continue
-        if until is not None:
-            continue  # numbers over the whole run: after the switch (module docstring)
-        a, b = np.array(_flat(got[name]), dtype=float), np.array(_flat(value), dtype=float)
-        assert a.shape == b.shape, name
-        assert np.array_equal(np.isnan(a), np.isnan(b)), name
-        assert np.nanmax(np.abs(a - b), initial=0.0) <= TOL, name
     # joint columns by name: the GRyMA order from the URDF model's
     perm = np.array([urdf_bioloid.joint_names.index(n) for n in robot.joint_names])
-    for name, rows in expected["trace"].items():
-        trace = run.log[name][::50]
+    traces = {}
+    for name in RUNS[key]["trace"]:
+        trace = sampled(run.log, name)
         if name == "q":
             trace = np.concatenate([trace[:, :7], trace[:, 7:][:, perm]], axis=1)
         elif name == "tau":
             trace = np.concatenate([trace[:, :6], trace[:, 6:][:, perm]], axis=1)
         elif name == "joint_ref":
             trace = trace[:, perm]
-        n = len(rows) if until is None else int(until / 0.05) + 1  # rows every 50 ms
-        np.testing.assert_allclose(trace[:n], np.array(rows)[:n], rtol=0, atol=TOL, err_msg=name)
-    assert len(got["events"]) == len(expected["events"])
-    for e, x in zip(got["events"], expected["events"], strict=True):
-        assert (e["t"], e["kind"]) == (x["t"], x["kind"])
-        if until is not None and e["t"] > until:
-            continue
-        np.testing.assert_allclose(
-            [float(n) for n in NUMBER.findall(e["detail"])],
-            [float(n) for n in NUMBER.findall(x["detail"])],
-            rtol=0,
-            atol=TOL,
-        )
+        traces[name] = trace
+    assert_reproduces(run.summary, traces, sampled(run.log, "t"), RUNS[key])
