@@ -12,7 +12,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,6 @@ from stance.runlog import RunLog
 from view_fixtures import STEP_LANDING, paper_run, step_run, urdf_with_visuals
 
 MAX_BYTES = 10_000_000
-MAX_LOAD_S = 3.0
 READY = "window.stanceView && stanceView.ready"
 PAPER_ROOT = "/meshcat/runs/paper-paper"
 
@@ -82,18 +80,23 @@ def shot_at(tab, t: float):
 # ----------------------------------------------------------------------------- the page
 
 
-def test_the_paper_page_is_small_and_opens_in_under_3_s(browser, paper_page, paper_tab) -> None:
+def test_the_paper_page_is_small_and_reports_its_load_time(browser, paper_page, paper_tab):
+    """The size is asserted; the time to open is measured by ``bench/bench_view.py`` against
+    meshcat's bare viewer in the same run, not asserted here: a loaded machine stretches any
+    duration (issue 22). The page reports it (navigation start to the first frame
+    presented), after its player's marks, in order."""
     size = paper_page.stat().st_size
     times = [paper_tab.evaluate("stanceView.loadMs") / 1e3]
-    for _ in range(2):
-        tab = browser.open(paper_page.as_uri() + "#paused=1")
-        tab.wait_for(READY)
-        times.append(tab.evaluate("stanceView.loadMs") / 1e3)
-        tab.call("Page.close")
-    load = float(np.median(times))
-    print(f"\npaper page: {size / 1e6:.2f} MB, opens in {load:.2f} s (loads {times})")
+    tab = browser.open(paper_page.as_uri() + "#paused=1")
+    tab.wait_for(READY)
+    times.append(tab.evaluate("stanceView.loadMs") / 1e3)
+    marks = tab.evaluate("stanceView.marks")
+    tab.call("Page.close")
+    order = [marks[k] for k in ("start", "player", "viewer", "scene", "posed", "ready")]
+    assert order == sorted(order) and marks["ready"] / 1e3 == times[-1], marks
+    print(f"\npaper page: {size / 1e6:.2f} MB, opened in {times} s")
     assert size < MAX_BYTES
-    assert load < MAX_LOAD_S, f"navigation start to the first frame presented: {times} s"
+    assert all(np.isfinite(t) and t > 0 for t in times), times
 
 
 def test_the_robot_is_drawn_and_moves(paper_tab) -> None:
@@ -145,19 +148,23 @@ def test_play_pause_speed_and_slider(paper_tab) -> None:
     tab.evaluate("stanceView.pause(); stanceView.seek(0)")
     tab.evaluate("document.getElementById('stance-speed').value = '0.25';"
                  "document.getElementById('stance-speed').onchange()")  # fmt: skip
-    tab.evaluate("document.getElementById('stance-play').click()")
-    time.sleep(0.8)
-    s = tab.evaluate("stanceView.state()")
+    # waits on the page's own clock, not on sleeps (issue 22): the playback time is the sum
+    # of the frames' intervals times the speed, so at 0.25x it is at most a quarter of the
+    # page time since the click, however few frames a loaded machine renders
+    clicked = tab.evaluate("document.getElementById('stance-play').click(); performance.now()")
+    tab.wait_for("stanceView.state().t >= 0.1", timeout=60)
+    s, now = tab.evaluate("[stanceView.state(), performance.now()]")
     assert s["playing"] and s["speed"] == 0.25
-    assert 0.05 < s["t"] < 0.5, f"0.8 s of wall time at 0.25x played {s['t']} s"
+    assert s["t"] <= 0.25 * (now - clicked) / 1000 + 1e-9, (s["t"], now - clicked)
     tab.evaluate("document.getElementById('stance-play').click()")
     t_paused = tab.evaluate("stanceView.state().t")
-    time.sleep(0.3)
+    for _ in range(5):  # ten frames rendered while paused: the clock stands still
+        tab.evaluate("stanceView.rendered()")
     assert tab.evaluate("stanceView.state()") == {**s, "t": t_paused, "playing": False}
     tab.evaluate("const s = document.getElementById('stance-time'); s.value = '750'; s.oninput()")
     assert tab.evaluate("stanceView.state().t") == pytest.approx(0.75)
     tab.evaluate("stanceView.play()")  # from 0.75 at 1x: ends at 1 s and stops there
-    tab.wait_for("!stanceView.state().playing", timeout=10)
+    tab.wait_for("!stanceView.state().playing", timeout=60)
     assert tab.evaluate("stanceView.state().t") == pytest.approx(1.0)
 
 
