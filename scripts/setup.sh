@@ -8,7 +8,7 @@ PY=${PYTHON:-python3}
 if [ ! -x .venv/bin/python ]; then
   "$PY" -m venv .venv
 fi
-if ! .venv/bin/python -c "import stance, pinocchio, mujoco, dynamixel_sdk, pytest, ruff" 2>/dev/null \
+if ! .venv/bin/python -c "import stance, pinocchio, mujoco, dynamixel_sdk, pytest, xdist, ruff" 2>/dev/null \
    || [ pyproject.toml -nt .venv/.stance-installed ]; then
   .venv/bin/python -m pip install --quiet --upgrade pip 2>/dev/null || true
   .venv/bin/python -m pip install --quiet -e ".[dev,fast]"

@@ -14,4 +14,14 @@ fi
 .venv/bin/ruff check src tests bench examples
 .venv/bin/ruff format --check src tests bench examples
 .venv/bin/mypy
-.venv/bin/python -m pytest "$@"
+# pytest on the CPUs this process may use (a taskset included), at most 4: each
+# worker holds its own simulations and emulator. A file's tests stay together on one worker
+# (--dist loadfile): their module fixtures are made once, and the bus, signal and browser
+# tests of a file run one after another. The 15 slowest tests are listed at the end.
+workers=$(.venv/bin/python -c "import os; print(min(len(os.sched_getaffinity(0)), 4))")
+if [ "$workers" -gt 1 ]; then
+  parallel=(-n "$workers" --dist loadfile)
+else
+  parallel=(-p no:xdist)
+fi
+.venv/bin/python -m pytest "${parallel[@]}" --durations=15 "$@"
