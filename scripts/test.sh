@@ -2,18 +2,28 @@
 # Set up .venv/ and run the whole test suite: lint, format check, type check, pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-scripts/setup.sh
 # Headless Chromium for the viewer's browser tests (tests/test_view_browser.py): Debian's
-# chromium, installed once where apt is there and we are root (CI); quick when present.
+# chromium, installed once where apt is there and we are root (CI), beside the set-up (it
+# downloads while pip does; pytest waits for it); nothing to do when present.
+apt_log=$(mktemp)
+apt_pid=
 if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 \
    && [ "$(id -u)" = 0 ]; then
-  echo "test: installing chromium for the viewer's tests ..." >&2
-  apt-get update -qq >/dev/null
-  DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium chromium-driver >/dev/null
+  echo "test: installing chromium for the viewer's tests, beside the set-up ..." >&2
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+     apt-get install -y -qq chromium chromium-driver) >"$apt_log" 2>&1 &
+  apt_pid=$!
 fi
+scripts/setup.sh
 .venv/bin/ruff check src tests bench examples
 .venv/bin/ruff format --check src tests bench examples
 .venv/bin/mypy
+if [ -n "$apt_pid" ] && ! wait "$apt_pid"; then
+  cat "$apt_log" >&2
+  echo "test: installing chromium failed (above); the viewer's browser tests need it" >&2
+  exit 1
+fi
+rm -f "$apt_log"
 # pytest on the CPUs this process may use (a taskset included), at most 4: each
 # worker holds its own simulations and emulator. A file's tests stay together on one worker
 # (--dist loadfile): their module fixtures are made once, and the bus, signal and browser
