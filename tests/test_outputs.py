@@ -26,6 +26,7 @@ from stance.errors import OutputError, OutputWriteError
 QUICK = ["--duration", "0.02", "--tf", "0.02", "--dx", "0", "--dy", "0", "--dz", "0"]
 SIM = ["simulate", "--quiet", "--no-figures", *QUICK]
 SWEEP = ["sweep", "--quiet", "--dx", "0", "--dy", "0", "--tf", "0.02"]
+WALK = ["walk", "--quiet", "--no-figures", "--steps", "2"]
 
 
 def snapshot(root: Path) -> dict[str, bytes]:
@@ -134,6 +135,11 @@ CASES = [
      ["files stance did not write"]),
     ("sim-out-sweep-run", SIM, _marker_run("sweep"), None, 2,
      ["previous `stance sweep` run", "--overwrite"]),
+    # issue 23: a walk and a simulation are runs of different commands (both were 'simulate')
+    ("sim-out-walk-run", SIM, _marker_run("walk"), None, 2,
+     ["previous `stance walk` run", "--overwrite"]),
+    ("walk-out-simulate-run", WALK, _marker_run("simulate"), None, 2,
+     ["previous `stance simulate` run", "--overwrite"]),
     ("sim-out-dangling-link", SIM, _dangling, None, 2, ["symbolic link to a missing place"]),
     ("sim-out-below-a-file", SIM, _below_file, None, 2, ["is a file, not a folder"]),
     ("sweep-out-foreign", SWEEP, _foreign, None, 2, ["not a stance run"]),

@@ -378,3 +378,44 @@ def test_a_walk_lasts_the_walk_its_keys_make():
     fixed, _, _ = apply(base, {steps: 4, resolve_key("duration", "--grid"): 2.0})
     assert fixed.duration == 2.0
     assert apply(load_scenario("paper"), {resolve_key("dx", "--grid"): 0.02})[0].duration == 1.0
+
+
+def test_a_sweep_holds_its_folder_and_a_second_stance_is_refused(tmp_path, capsys, monkeypatch):
+    """Issue 23: two sweeps on one folder at once (a --resume beside the running one) lost
+    rows. A sweep holds an exclusive lock on its folder while it writes (flock on the folder,
+    released however the process ends); a --resume, a new sweep with --overwrite or a run
+    replacing the folder meanwhile is refused in one line, and nothing in it changes."""
+    import os
+
+    from stance.outputs import folder_in_use, lock_folder
+    from stance.sweep.store import SweepFolder
+
+    out = tmp_path / "sw"
+    argv = ["sweep", "--simulate", *SHORT, "--grid", "dx=0:0.01:2", "--step", "python",
+            "--out", str(out), "--quiet"]  # fmt: skip
+    held = []
+    write_rows = SweepFolder.write_rows
+
+    def watched(self, rows):
+        held.append(folder_in_use(self.path))  # as another process sees it, mid-sweep
+        return write_rows(self, rows)
+
+    monkeypatch.setattr(SweepFolder, "write_rows", watched)
+    assert main(argv) == 0
+    assert held and all(held) and not folder_in_use(out)  # held while writing, then released
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    capsys.readouterr()
+    lock = lock_folder(out)  # another stance, still writing there
+    try:
+        for other in (
+            ["sweep", "--out", str(out), "--resume", "--quiet"],
+            [*argv, "--overwrite"],
+            ["simulate", "--quiet", "--no-figures", "--out", str(out), "--overwrite"],
+        ):
+            assert main(other) == 2, other
+            err = capsys.readouterr().err
+            assert "in use by a running stance" in err and len(err.strip().splitlines()) == 1
+            assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    finally:
+        os.close(lock)
+    assert main(["sweep", "--out", str(out), "--resume", "--quiet"]) == 0  # free again

@@ -270,6 +270,12 @@ def test_html_writes_replaces_its_own_and_refuses_others(tmp_path: Path, capsys)
     assert main(["view", str(paper_run()), "--html", str(foreign)]) == 2
     assert foreign.read_text() == "mine"
     assert "--overwrite" in capsys.readouterr().err
+    # issue 23: a user's page that quotes stance's mark further down is still the user's
+    quoting = tmp_path / "about.html"
+    text = "<!DOCTYPE html>\n<html>\n" + "<p>notes</p>\n" * 27 + GENERATED.decode() + " -->\n"
+    quoting.write_text(text)
+    assert main(["view", str(paper_run()), "--html", str(quoting)]) == 2
+    assert quoting.read_text() == text and "--overwrite" in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(

@@ -20,6 +20,8 @@ from stance.walk.footsteps import Gait
 from stance.walk.plan import gait_of
 from stance.walk_cli import walk_duration
 
+pytestmark = pytest.mark.slow(weight=3)  # minutes of simulation: scheduled first (conftest)
+
 SERVO = dict(engine="mujoco", actuation="servo", control_dt=0.005)
 
 
@@ -65,6 +67,8 @@ def test_twenty_steps_forward_on_the_servos_in_mujoco_at_a_tenth_of_a_metre_a_se
     for name in ("summary.json", "log.npz", "joint_trajectory.csv", "footprints.png", "gait.png"):
         assert (forward / name).is_file(), name
     assert f"see it in 3-D: stance view {forward}" in (forward.parent / "stdout.txt").read_text()
+    marker = json.loads((forward / ".stance-run").read_text())  # a walk, not a simulate run
+    assert marker["kind"] == "walk" and marker["complete"], marker
 
 
 def test_ten_steps_sideways_on_the_servos(tmp_path):

@@ -1,6 +1,6 @@
 """Outputs that never destroy: run folders and files, written atomically, refused when unsafe.
 
-Run folders (``simulate``, ``sweep``, ``compare --out``) are written into a temporary
+Run folders (``simulate``, ``walk``, ``sweep``, ``compare --out``) are written into a temporary
 sibling ``.NAME.tmp-PID-XXXX`` and swapped in at the end (``renameat2(RENAME_EXCHANGE)``
 on Linux, else two renames). Each carries the marker ``.stance-run`` (JSON: kind,
 version, time, pid, host, the files stance wrote). An existing folder is used when
@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import ctypes
 import errno
+import fcntl
 import json
 import os
 import re
@@ -216,6 +217,11 @@ def check_output_folder(
                 f"{flag} {path}: is {_kind_of_node(mode)}, not a folder; choose another "
                 "folder or remove it"
             )
+        if folder_in_use(target):
+            raise OutputError(
+                f"{flag} {path}: in use by a running stance ({_user_of(target)}); wait for it "
+                "to end, or choose another folder"
+            )
         verdict, detail = classify_folder(target, kind)
         if verdict == "foreign":
             hint = " (--overwrite replaces only previous stance runs)" if overwrite else ""
@@ -229,13 +235,54 @@ def check_output_folder(
     return target
 
 
+def lock_folder(folder: Path, flag: str = "--out") -> int:
+    """Take an exclusive lock on ``folder`` (``flock`` on the folder itself, so that it moves
+    with the folder when it is swapped in) and return its descriptor; the lock lasts until
+    the descriptor is closed or the process ends, however it ends (SIGKILL included). A
+    folder another stance holds is refused in one line. A sweep holds its folder this way
+    while it writes, so that a second sweep (a ``--resume`` beside it) or a run replacing the
+    folder is refused instead of losing rows (issue 23)."""
+    fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise OutputError(
+            f"{flag} {folder}: in use by a running stance ({_user_of(folder)}); wait for it "
+            "to end, or choose another folder"
+        ) from None
+    return fd
+
+
+def folder_in_use(folder: Path) -> bool:
+    """Another stance holds ``folder``'s lock (:func:`lock_folder`) right now."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)  # a shared lock taken for the look is released with it
+    return False
+
+
+def _user_of(folder: Path) -> str:
+    marker = read_marker(folder)
+    pid = marker.get("pid") if marker is not None else None
+    kind = marker.get("kind") if marker is not None else None
+    return f"`stance {kind}`, process {pid}" if pid is not None and kind else "another process"
+
+
 @contextmanager
 def atomic_folder(
     path: str | os.PathLike[str], kind: str, *, overwrite: bool = False, flag: str = "--out"
 ) -> Iterator[Path]:
     """Yield an empty temporary folder; on success it replaces ``path`` in one step.
 
-    ``kind`` names the command ("simulate", "sweep", "compare"); see the module doc for
+    ``kind`` names the command ("simulate", "walk", "sweep", "compare"); see the module doc for
     which existing folders may be replaced. On any exception (KeyboardInterrupt and
     :class:`~stance.errors.Terminated` included) the temporary folder is removed and
     ``path`` is left as it was.
@@ -423,13 +470,17 @@ def _safe_recognise(recognise: Recognise, p: Path) -> bool:
         return False
 
 
-def starts_with(*prefixes: bytes, within: int = 4096) -> Recognise:
-    """A ``recognise`` predicate: the file's first ``within`` bytes contain one prefix."""
+def starts_with(*prefixes: bytes, lines: int = 2, within: int = 4096) -> Recognise:
+    """A ``recognise`` predicate: one of the file's first ``lines`` lines (in its first
+    ``within`` bytes) starts with one of ``prefixes``, where stance puts its mark (after an
+    XML declaration or a doctype). A file that merely quotes the mark further down (a page
+    about stance, issue 23) is not stance's."""
 
     def recognise(p: Path) -> bool:
         with p.open("rb") as fh:
             head = fh.read(within)
-        return any(x in head for x in prefixes)
+        first = head.removeprefix(b"\xef\xbb\xbf").splitlines()[:lines]
+        return any(line.lstrip().startswith(x) for line in first for x in prefixes)
 
     return recognise
 

@@ -155,11 +155,18 @@ def joint_trajectory_rows(log, every: int) -> tuple[list[str], np.ndarray]:
 
 
 def write_run(
-    run, out: str | Path, robot: RobotModel, figures: bool = True, overwrite: bool = False
+    run,
+    out: str | Path,
+    robot: RobotModel,
+    figures: bool = True,
+    overwrite: bool = False,
+    kind: str = "simulate",
 ) -> list[str]:
     """Write summary.json, log.npz, joint_trajectory.csv and figures into ``out``, atomically
-    and only where a run may go (:func:`stance.outputs.atomic_folder`)."""
-    with atomic_folder(out, "simulate", overwrite=overwrite) as tmp:
+    and only where a run may go (:func:`stance.outputs.atomic_folder`). ``kind`` is the
+    command the marker names ("simulate", "walk"): a run of another kind is replaced only
+    with ``--overwrite``."""
+    with atomic_folder(out, kind, overwrite=overwrite) as tmp:
         run.log.save(tmp / "log.npz")
         every = int(round(run.log.meta["control_dt"] / run.log.meta["dt"]))
         header, rows = joint_trajectory_rows(run.log, every)

@@ -154,13 +154,13 @@ def _walk(args: argparse.Namespace) -> int:
         if args.out is not None
         else Path("runs") / (name + ("-mujoco" if s.engine == "mujoco" else ""))
     )
-    check_output_folder(out, "simulate", overwrite=args.overwrite)
+    check_output_folder(out, "walk", overwrite=args.overwrite)
     robot = RobotModel.load(s.robot)
     print_notes(robot)
     run = simulate(s, robot, progress=not args.quiet)
     if not args.quiet:
         print(f"  writing results to {out} ...", file=sys.stderr, flush=True)
-    write_run(run, out, robot, figures=not args.no_figures, overwrite=args.overwrite)
+    write_run(run, out, robot, figures=not args.no_figures, overwrite=args.overwrite, kind="walk")
     print_summary(run.summary, out)
     print_walk(run.summary)
     print(f"  see it in 3-D: stance view {shlex.quote(str(out))}")

@@ -114,6 +114,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             f"at most {RAMP_SPEED_CAP:g} without --force)")  # fmt: skip
     play.add_argument("--dry-run", action="store_true", help="check everything, send nothing")
     play.add_argument("--log", default="play_log.csv", help="log CSV (a .json summary beside it)")
+    play.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing file that stance did not write (never an input)",
+    )
 
     goto = command("goto", "move to a named pose (stance robot teach) at a limited speed",
                    "play_cli", "goto_command")  # fmt: skip
@@ -123,6 +128,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _motion(goto, "--speed", f"[rad/s] peak joint speed (default 0.3, at most "
             f"{RAMP_SPEED_CAP:g} without --force)")  # fmt: skip
     goto.add_argument("--log", default="goto_log.csv", help="log CSV (a .json summary beside it)")
+    goto.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing file that stance did not write (never an input)",
+    )
 
     teach = command("teach", "torque off one limb at a time and record poses by hand",
                     "teach", "teach_command")  # fmt: skip
@@ -137,6 +147,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     add_bus(cal)
     cal.add_argument("--out", required=True, help="TOML fragment to write ([servos] table)")
+    cal.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing file that stance did not write (never an input)",
+    )
     cal.add_argument("--joints", default=None, help="comma-separated joints (default: all)")
 
     mtn = command("mtn", "RoboPlus motion files (.mtn): list, import a page, export",
@@ -146,6 +161,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     mtn.add_argument("--page", default=None, help="import: page number or name")
     mtn.add_argument("--chain", action="store_true", help="import: follow the Next pages")
     mtn.add_argument("--out", default=None, help="import: CSV to write; export: .mtn to write")
+    mtn.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing file that stance did not write (never an input)",
+    )
     mtn.add_argument("--rate", type=float, default=100.0, help="import: CSV rows a second")
     mtn.add_argument("--step-time", type=float, default=0.2, help="export: seconds per step")
 

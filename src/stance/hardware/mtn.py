@@ -329,6 +329,11 @@ def export_text(traj: JointTrajectory, smap: ServoMap, step_time: float, name: s
     return "\n".join(lines) + "\n"
 
 
+def _first_line(p: Path) -> bytes:
+    with p.open("rb") as fh:
+        return fh.readline(1 << 16).rstrip(b"\r\n")
+
+
 def _write(out: Path, data: bytes) -> None:
     fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
     with os.fdopen(fd, "wb") as fh:
@@ -348,7 +353,12 @@ def mtn_command(args: argparse.Namespace) -> int:
         return 0
     if args.out is None:
         raise OptionError(f"mtn {args.action}: --out is required")
-    out = check_output_file(args.out, "--out")
+    if args.action == "export":  # a .mtn is replaced only with --overwrite: RoboPlus's own
+        out = check_output_file(args.out, "--out", overwrite=args.overwrite, inputs=[args.file])
+    else:  # a CSV: replaced when it is a trajectory of this robot as stance writes it
+        header = ",".join(["time", *smap.joint_names]).encode()
+        out = check_output_file(args.out, "--out", overwrite=args.overwrite, inputs=[args.file],
+                                recognise=lambda p: _first_line(p) == header)  # fmt: skip
     if args.action == "export":
         traj = load_joint_trajectory(args.file, smap.joint_names)
         text = export_text(traj, smap, args.step_time, Path(args.file).stem[:20] or "motion")

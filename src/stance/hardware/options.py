@@ -17,6 +17,7 @@ import math
 import os
 import stat
 import tempfile
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from stance.errors import OptionError
@@ -28,6 +29,7 @@ RAMP_SPEED_CAP = 0.5  # [rad/s] without --force
 MIN_RAMP_SPEED = 0.05  # [rad/s]
 MAX_SPEED_SCALE = 100.0  # play at most 100 x faster than the file (the speed check decides)
 MAX_REPLY_TIMEOUT_MS = 1000.0  # [ms]
+Recognise = Callable[[Path], bool]  # True: stance wrote that file (it may be replaced)
 MAX_LATE_MS = 10_000.0  # [ms]
 
 
@@ -93,11 +95,19 @@ def check_max_late_ms(value: float) -> float:
     return number(value, "--max-late-ms", 0.0, MAX_LATE_MS, "ms", lo_open=True)
 
 
-def check_output_file(path: str | Path, flag: str) -> Path:
-    """A file stance may create or replace: refuse folders, device nodes, FIFOs, missing or
-    unwritable folders, with one line naming ``flag``. Nothing is left behind.
-
-    # to be unified with stance.outputs.check_output_file
+def check_output_file(
+    path: str | Path,
+    flag: str,
+    *,
+    overwrite: bool = False,
+    recognise: Recognise | None = None,
+    inputs: Sequence[str | Path] = (),
+) -> Path:
+    """A file stance may create or replace, by :mod:`stance.outputs`' rules: refuse folders,
+    device nodes, FIFOs, missing or unwritable folders; an existing regular file unless
+    ``recognise`` says stance wrote it or ``overwrite``; and, even with ``overwrite``, one of
+    the command's own ``inputs`` (a log onto the trajectory it plays). One line naming
+    ``flag``; nothing is left behind.
     """
     out = Path(path)
     try:
@@ -109,6 +119,18 @@ def check_output_file(path: str | Path, flag: str) -> Path:
     if st is not None and not stat.S_ISREG(st.st_mode):
         kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a device node, FIFO or socket"
         raise OptionError(f"{flag} {out}: {kind} (valid: a regular file, new or to replace)")
+    if st is not None:
+        for src in inputs:
+            if _same_file(out, Path(src)):
+                raise OptionError(
+                    f"{flag} {out}: is this command's input {src}; an input is never "
+                    "replaced (choose another name)"
+                )
+        if not overwrite and not (recognise is not None and _recognised(recognise, out)):
+            raise OptionError(
+                f"{flag} {out}: exists and was not written by stance; add --overwrite to "
+                "replace it, or choose another name"
+            )
     folder = out.parent
     if not folder.is_dir():
         raise OptionError(f"{flag} {out}: folder {folder} does not exist (create it first)")
@@ -121,3 +143,17 @@ def check_output_file(path: str | Path, flag: str) -> Path:
     os.close(fd)
     os.unlink(probe)
     return out
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def _recognised(recognise: Recognise, p: Path) -> bool:
+    try:
+        return bool(recognise(p))
+    except (OSError, ValueError):
+        return False

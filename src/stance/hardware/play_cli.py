@@ -26,7 +26,7 @@ from stance.hardware.player import PlayOptions, PlayReport, play
 from stance.hardware.schedule import check_trajectory, plan
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.stop import parse_on_stop
-from stance.hardware.telemetry import PlayLog
+from stance.hardware.telemetry import PlayLog, check_log_paths
 from stance.hardware.trajectory_file import JointTrajectory, load_joint_trajectory
 
 
@@ -83,7 +83,7 @@ def play_command(args: argparse.Namespace) -> int:
     if args.port is None:
         if not opt.dry_run:
             raise o.OptionError("play: --port PORT is required (or --dry-run to check the file)")
-        o.check_output_file(args.log, "--log")
+        check_log_paths(args.log, args.overwrite, (args.trajectory,))
         sched = plan(traj, smap, rate, opt.speed_scale)
         how = "--rate" if args.rate is not None else "estimated for a USB adapter at 1 ms latency"
         print(f"plan: {len(sched.t)} rows at {rate:g} Hz ({sched.t[-1]:.3f} s; {how})")
@@ -93,10 +93,10 @@ def play_command(args: argparse.Namespace) -> int:
 
 def _run(args, smap, safety, traj, opt) -> int:  # type: ignore[no-untyped-def]
     if opt.dry_run:
-        o.check_output_file(args.log, "--log")
+        check_log_paths(args.log, args.overwrite, (args.trajectory,))
         log = None
     else:
-        log = PlayLog(args.log, smap)
+        log = PlayLog(args.log, smap, args.overwrite, (args.trajectory,))
     try:
         bus = session.open_bus(args, smap)
     except BaseException:
@@ -164,7 +164,7 @@ def goto_command(args: argparse.Namespace) -> int:
         raise o.OptionError(
             f"goto {args.name!r}: no such pose in {args.poses} (valid: {', '.join(poses)})"
         )
-    log = PlayLog(args.log, smap)
+    log = PlayLog(args.log, smap, args.overwrite, (args.poses,))
     handed_over = False  # play() closes the log from then on
     try:
         bus = session.open_bus(args, smap)

@@ -171,10 +171,16 @@ def positive_motion(desc: RobotDescription, joint: str) -> str:
     return f"{what} moves {DIRECTIONS[k][0 if v[k] > 0 else 1]}"
 
 
+CALIBRATE_MARK = b"# stance robot calibrate"  # how --out recognises a fragment it wrote
+
+
 def calibrate_command(args: argparse.Namespace) -> int:
     desc, smap = session.robot(args)
     session.check_bus_options(args)
-    out = check_output_file(args.out, "--out")
+    from stance.outputs import starts_with
+
+    recognise = starts_with(CALIBRATE_MARK, lines=1)
+    out = check_output_file(args.out, "--out", overwrite=args.overwrite, recognise=recognise)
     names = [c.joint for c in smap.channels]
     joints = names if args.joints is None else [j.strip() for j in args.joints.split(",")]
     bad = [j for j in joints if j not in names]
@@ -226,7 +232,7 @@ def _sign(
 
 def _fragment(smap: ServoMap, found: dict[str, tuple[int, int | None]], port: str) -> str:
     lines = [
-        f"# stance robot calibrate on {port}: zero = tick in the zero pose, sign = direction",
+        f"{CALIBRATE_MARK.decode()} on {port}: zero = tick in the zero pose, sign = direction",
         "# of a positive move by hand; paste into the robot file's [servos] table",
         "[servos]",
     ]

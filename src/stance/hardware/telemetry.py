@@ -23,6 +23,7 @@ import csv
 import json
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -43,16 +44,47 @@ def columns(smap: ServoMap) -> list[str]:
     return ["t", "phase", "row", "late_ms"] + [f"{q}_{n}" for q in QUANTITIES for n in names]
 
 
+def is_play_log(p: Path) -> bool:
+    """A play or goto log stance wrote: its header (:func:`columns`)."""
+    with p.open("rb") as fh:
+        return fh.readline(4096).startswith(b"t,phase,row,late_ms,")
+
+
+def is_play_summary(p: Path) -> bool:
+    """The summary stance writes beside a log: a JSON object naming its log and rows."""
+    if p.stat().st_size > 16 << 20:  # [bytes] a summary is kilobytes
+        return False
+    doc = json.loads(p.read_text(encoding="utf-8"))
+    return isinstance(doc, dict) and {"log", "log_rows"} <= doc.keys()
+
+
+def check_log_paths(
+    path: str | Path, overwrite: bool = False, inputs: Sequence[str | Path] = ()
+) -> tuple[Path, Path]:
+    """The log and its summary beside it (``.json``), checked before anything moves: each
+    is new, a previous log of stance's, or replaced with ``--overwrite``; never an input."""
+    log = check_output_file(path, "--log", overwrite=overwrite, recognise=is_play_log,
+                            inputs=inputs)  # fmt: skip
+    if log.suffix == ".json":
+        raise OptionError(
+            f"--log {log}: the summary goes beside the log as .json (valid: a .csv name)"
+        )
+    summary = check_output_file(log.with_suffix(".json"), "--log", overwrite=overwrite,
+                                recognise=is_play_summary, inputs=inputs)  # fmt: skip
+    return log, summary
+
+
 class PlayLog:
     """What was sent and read back, cycle by cycle (see the module docstring)."""
 
-    def __init__(self, path: str | Path, smap: ServoMap):
-        self.path = check_output_file(path, "--log")
-        if self.path.suffix == ".json":
-            raise OptionError(
-                f"--log {self.path}: the summary goes beside the log as .json (valid: a .csv name)"
-            )
-        self.summary_path = check_output_file(self.path.with_suffix(".json"), "--log")
+    def __init__(
+        self,
+        path: str | Path,
+        smap: ServoMap,
+        overwrite: bool = False,
+        inputs: Sequence[str | Path] = (),
+    ):
+        self.path, self.summary_path = check_log_paths(path, overwrite, inputs)
         self.smap = smap
         self.index = {c.id: j for j, c in enumerate(smap.channels)}
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.tmp-")

@@ -30,7 +30,7 @@ from typing import Any
 
 from stance import __version__
 from stance.errors import OutputError, ScenarioError, hold_signals
-from stance.outputs import MARKER, atomic_folder, check_output_folder, read_marker
+from stance.outputs import MARKER, atomic_folder, check_output_folder, lock_folder, read_marker
 
 DEFINITION = "sweep.json"
 RESULTS = "sweep.parquet"
@@ -47,8 +47,13 @@ def _part_name(k: int) -> str:
 class SweepFolder:
     """The run folder of one sweep (see the module docstring)."""
 
-    def __init__(self, path: Path, files: list[str], n_runs: int):
-        self.path, self.files, self.n_runs = path, files, n_runs
+    def __init__(self, path: Path, files: list[str], n_runs: int, lock: int | None = None):
+        self.path = path
+        self.lock = lock  # the folder's lock (stance.outputs.lock_folder) while writing
+        self._set_files(files, n_runs)
+
+    def _set_files(self, files: list[str], n_runs: int) -> None:
+        self.files, self.n_runs = files, n_runs
         parts = [int(f[5:11]) for f in files if f.startswith("part-") and f.endswith(".parquet")]
         self.next_part = max(parts, default=-1) + 1
 
@@ -77,9 +82,16 @@ class SweepFolder:
         """A new sweep folder at ``path`` (refused or replacing as the module doc says)."""
         target = cls.check(path, overwrite)
         doc = {"stance": __version__, "runs": n_runs, "definition": definition}
-        with atomic_folder(path, "sweep", overwrite=overwrite) as tmp:
-            (tmp / DEFINITION).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
-        folder = cls(target, [DEFINITION, MARKER_TMP], n_runs)
+        lock = None
+        try:
+            with atomic_folder(path, "sweep", overwrite=overwrite) as tmp:
+                lock = lock_folder(tmp)  # held from before the folder is swapped in
+                (tmp / DEFINITION).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        except BaseException:
+            if lock is not None:
+                os.close(lock)
+            raise
+        folder = cls(target, [DEFINITION, MARKER_TMP], n_runs, lock)
         folder._write_marker(complete=False)
         return folder
 
@@ -91,6 +103,18 @@ class SweepFolder:
         marker = read_marker(target) if target.is_dir() else None
         if marker is None or marker["kind"] != "sweep" or not (target / DEFINITION).is_file():
             raise OutputError(f"--resume: {path} holds no sweep to resume (no {DEFINITION})")
+        # the lock before anything in it is touched; the folder object owns it from the start
+        folder = cls(target, [], 0, lock_folder(target))
+        try:
+            folder._resume(path, definition)
+        except BaseException:
+            folder.close()
+            raise
+        return folder
+
+    def _resume(self, path: str | os.PathLike[str], definition: dict[str, Any] | None) -> None:
+        target = self.path
+        marker = read_marker(target) or {"files": []}
         doc = json.loads((target / DEFINITION).read_text(encoding="utf-8"))
         if definition is not None and doc["definition"] != definition:
             diff = _first_difference(doc["definition"], definition)
@@ -99,17 +123,16 @@ class SweepFolder:
                 "the same sweep (or --resume with no axes: the folder's own), or a new --out"
             )
         files = [f for f in marker["files"] if (target / f).exists() or f == MARKER_TMP]
-        folder = cls(target, sorted(set(files) | {DEFINITION, MARKER_TMP}), int(doc["runs"]))
-        for f in list(folder.files):
+        self._set_files(sorted(set(files) | {DEFINITION, MARKER_TMP}), int(doc["runs"]))
+        for f in list(self.files):
             p = target / f
             if f.endswith(".tmp") and p.is_file():
                 p.unlink()
             if f.startswith("part-") and f.endswith(".parquet") and not _readable(p):
                 p.unlink(missing_ok=True)  # cut by a kill while being renamed? run again
-                folder.files.remove(f)
-        folder._write_marker(complete=False)
-        folder.stored_definition = doc["definition"]
-        return folder
+                self.files.remove(f)
+        self._write_marker(complete=False)
+        self.stored_definition = doc["definition"]
 
     stored_definition: dict[str, Any] | None = None
 
@@ -169,7 +192,17 @@ class SweepFolder:
                 self.files.remove(f)
             complete = len(frame) == self.n_runs
             self._write_marker(complete=complete)
+        self.close()
         return frame
+
+    def close(self) -> None:
+        """Release the folder's lock (the sweep is done with it)."""
+        if self.lock is not None:
+            os.close(self.lock)
+            self.lock = None
+
+    def __del__(self) -> None:
+        self.close()
 
 
 def _readable(p: Path) -> bool:
