@@ -2,6 +2,7 @@
 # Create .venv/ at the repository root, install stance with its dev tools, and build the
 # compiled closed-loop step (src/stance/fast/, about 2 min once; skipped when up to date).
 # Idempotent: a second run only checks that everything is installed and built.
+# Usage: scripts/setup.sh [--no-build]
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -15,4 +16,7 @@ if ! .venv/bin/python -c "import stance, pinocchio, mujoco, dynamixel_sdk, pytes
   touch .venv/.stance-installed
 fi
 # A failed build is an error in CI only (CI=true); elsewhere stance runs its Python step.
-scripts/build_fast.sh
+# --no-build: the caller builds it (scripts/test.sh, beside the lint and type checks).
+if [ "${1:-}" != "--no-build" ]; then
+  scripts/build_fast.sh
+fi

@@ -14,10 +14,21 @@ if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 \
      apt-get install -y -qq chromium chromium-driver) >"$apt_log" 2>&1 &
   apt_pid=$!
 fi
-scripts/setup.sh
+scripts/setup.sh --no-build
+# the compiled step builds on one core (minutes, once) while lint and types use the other
+build_log=$(mktemp)
+scripts/build_fast.sh >"$build_log" 2>&1 &
+build_pid=$!
 .venv/bin/ruff check src tests bench examples
 .venv/bin/ruff format --check src tests bench examples
 .venv/bin/mypy
+if ! wait "$build_pid"; then
+  cat "$build_log" >&2
+  rm -f "$build_log"
+  exit 1
+fi
+cat "$build_log" >&2
+rm -f "$build_log"
 if [ -n "$apt_pid" ] && ! wait "$apt_pid"; then
   cat "$apt_log" >&2
   echo "test: installing chromium failed (above); the viewer's browser tests need it" >&2
@@ -26,11 +37,12 @@ fi
 rm -f "$apt_log"
 # pytest on the CPUs this process may use (a taskset included), at most 4: each
 # worker holds its own simulations and emulator. A file's tests stay together on one worker
-# (--dist loadfile): their module fixtures are made once, and the bus, signal and browser
-# tests of a file run one after another. The 15 slowest tests are listed at the end.
+# (--dist loadfile), the heaviest files first (tests/conftest.py): their module fixtures are
+# made once, and the bus, signal and browser tests of a file run one after another. The 15
+# slowest tests are listed at the end.
 workers=$(.venv/bin/python -c "import os; print(min(len(os.sched_getaffinity(0)), 4))")
 if [ "$workers" -gt 1 ]; then
-  parallel=(-n "$workers" --dist loadfile)
+  parallel=(-n "$workers" --dist loadfile --no-loadscope-reorder)
 else
   parallel=(-p no:xdist)
 fi

@@ -54,3 +54,22 @@ def pytest_runtest_makereport(item, call):
     if in_ci() and report.skipped and not hasattr(report, "wasxfail"):
         report.outcome = "failed"
         report.longrepr = f"CI: skipped tests fail the run ({report.longrepr})"
+
+
+def _weight(item: pytest.Item) -> int:
+    """A test file's share of the suite for scheduling only: ``pytestmark =
+    pytest.mark.slow(weight=N)`` at module level (the walks: minutes of simulation), else 0."""
+    marks = [m for m in item.iter_markers("slow")]
+    return max((int(m.kwargs.get("weight", 1)) for m in marks), default=0)
+
+
+def pytest_collection_modifyitems(config, items) -> None:
+    """The heaviest files first (stable otherwise): pytest-xdist hands files out in this order
+    (scripts/test.sh: --dist loadfile --no-loadscope-reorder), so the long walks start at
+    once instead of running alone at the end. The order of a serial run changes with it,
+    never what a test checks."""
+    weight: dict[str, int] = {}
+    for item in items:
+        weight[item.nodeid.split("::")[0]] = max(weight.get(item.nodeid.split("::")[0], 0),
+                                                  _weight(item))  # fmt: skip
+    items.sort(key=lambda item: -weight[item.nodeid.split("::")[0]])

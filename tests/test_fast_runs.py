@@ -20,6 +20,8 @@ from stance.fast import library as fast
 from stance.scenario import load_scenario
 from stance.zmp import signed_margin
 
+pytestmark = pytest.mark.slow(weight=1)  # minutes of simulation: scheduled first (conftest)
+
 TOL = 1e-10
 CASES = {
     "paper-inverse-dynamics": lambda: load_scenario().with_overrides(law="inverse-dynamics"),

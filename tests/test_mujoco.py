@@ -35,6 +35,8 @@ from stance.model.export import (
 from stance.scenario import default_scenario_path, load_scenario
 from stance.sim import simulate
 
+pytestmark = pytest.mark.slow(weight=2)  # minutes of simulation: scheduled first (conftest)
+
 N_CONFIGS = 6
 FLAT = 0.5e-3  # [m] "feet flat": lift and slip below this (the issue)
 ZMP_TOL = 0.5e-3  # [m] MuJoCo's ZMP vs ours once the soles have settled (measured 0.13 mm)

@@ -8,8 +8,11 @@ import re
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from stance.report.paper_table import END, START, run_all, table
+
+pytestmark = pytest.mark.slow(weight=2)  # minutes of simulation: scheduled first (conftest)
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 NUMBER = re.compile(r"[-+]?\d+\.\d+")

@@ -15,6 +15,8 @@ from stance.run.schedule import ContactSchedule, Phase
 from stance.scenario import load_scenario, shipped_scenarios
 from stance.sim import simulate
 
+pytestmark = pytest.mark.slow(weight=2)  # minutes of simulation: scheduled first (conftest)
+
 
 @pytest.fixture(scope="module")
 def lift_runs(robot):

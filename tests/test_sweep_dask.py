@@ -35,6 +35,8 @@ from stance.sweep.plan import Definition, axis_from_values, prepare
 from stance.sweep.runner import flatten, run_batch
 from stance.sweep.store import SweepFolder
 
+pytestmark = pytest.mark.slow(weight=1)  # minutes of simulation: scheduled first (conftest)
+
 cloudpickle.register_pickle_by_value(sys.modules[__name__])  # the workers get these functions
 
 SHORT = ["--grid", "contact.joint_limits=false", "--grid", "duration=0.1", "--grid", "t_f=0.1"]

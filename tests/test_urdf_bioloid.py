@@ -29,6 +29,8 @@ from stance.model.description import default_robot_path
 from stance.model.export import to_urdf
 from stance.sim import simulate
 
+pytestmark = pytest.mark.slow(weight=1)  # minutes of simulation: scheduled first (conftest)
+
 FEET = """
 [[foot]]
 name = "right"

@@ -23,6 +23,8 @@ from stance.scenario import load_scenario
 from stance.sim import simulate
 from stance.zmp import sole_corners_world
 
+pytestmark = pytest.mark.slow(weight=1)  # minutes of simulation: scheduled first (conftest)
+
 ROBOTS = Path(str(resources.files("stance.robots")))
 TALOS = ROBOTS / "talos.toml"
 G1 = ROBOTS / "g1.toml"

@@ -18,6 +18,8 @@ from stance.walk.plan import gait_of
 from stance.walk.scale import SAME_LEG, scaled_walk
 from stance.walk_cli import walk_duration
 
+pytestmark = pytest.mark.slow(weight=2)  # minutes of simulation: scheduled first (conftest)
+
 TALOS = Path(__file__).parents[1] / "src" / "stance" / "robots" / "talos.toml"
 
 

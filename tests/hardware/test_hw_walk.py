@@ -12,9 +12,12 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from stance.cli import main
 from stance.hardware.trajectory_file import load_joint_trajectory
+
+pytestmark = pytest.mark.slow(weight=2)  # minutes of simulation: scheduled first (conftest)
 
 SLOW = ["--steps", "4", "--stride", "0.02", "--step-time", "1.2", "--dsp-ratio", "0.4"]
 
