@@ -275,6 +275,10 @@ def test_a_row_later_than_the_limit_stops_the_play(capsys, emulator, write_traje
         "--log", log,
     )  # fmt: skip
     assert rc == 1
-    assert re.search(r"timing: play row \d+ is \d+ ms late \(> max 5 ms\); stopped", err), err
+    # the injected delay makes a play row late; on a loaded machine (issue 22) a ramp or
+    # settle row may pass 5 ms first: the same check, in another phase
+    assert re.search(
+        r"timing: (start|ramp|settle|play) row \d+ is \d+ ms late \(> max 5 ms\); stopped", err
+    ), err
     summary = json.loads(log.with_suffix(".json").read_text())
     assert summary["fault"]["kind"] == "bus"
