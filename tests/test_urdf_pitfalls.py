@@ -206,3 +206,108 @@ def test_a_sole_frame_whose_z_is_not_up_is_refused(tmp_path):
             robot_posture(robot, 0.0)
         msg = str(info.value)
         assert "foot 'left'" in msg and "'l_sole'" in msg and says in msg, msg
+
+
+# ----------------------------------------------------------------------------- issue 23
+
+BAD_NUMBERS = [
+    # (id, the point-mass URDF's text -> a wrong one, words of the one-line refusal)
+    ("mass-nan", ('<mass value="1"/>', '<mass value="nan"/>'), ["link 'link1': mass", "finite"]),
+    ("mass-negative", ('<mass value="1"/>', '<mass value="-1"/>'), ["mass -1 kg", "0 .. 10000"]),
+    ("mass-1e300", ('<mass value="1"/>', '<mass value="1e300"/>'), ["mass 1e+300 kg"]),
+    ("mass-word", ('<mass value="1"/>', '<mass value="heavy"/>'), ["1 finite number"]),
+    ("ixx-nan", ('<inertia ixx="0" ', '<inertia ixx="nan" '), ["inertia ixx='nan'"]),
+    ("ixx-huge", ('<inertia ixx="0" ', '<inertia ixx="1e30" '), ["ixx=1e+30", "at most"]),
+    ("axis-zero", ('<axis xyz="0 1 0"/>', '<axis xyz="0 0 0"/>'),
+     ["joint 'j1': axis '0 0 0' has no direction", "non-zero"]),
+    ("axis-nan", ('<axis xyz="0 1 0"/>', '<axis xyz="0 nan 0"/>'), ["axis xyz='0 nan 0'"]),
+    ("axis-two", ('<axis xyz="0 1 0"/>', '<axis xyz="0 1"/>'), ["3 finite numbers"]),
+    ("origin-inf", ('<origin xyz="0 0 -0.2"/>', '<origin xyz="0 0 inf"/>'),
+     ["joint 'j1': origin xyz='0 0 inf'"]),
+    ("limit-nan", ('lower="-1"', 'lower="nan"'), ["joint 'j1': limit lower='nan'"]),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "edit, words", [c[1:] for c in BAD_NUMBERS], ids=[c[0] for c in BAD_NUMBERS]
+)
+def test_a_urdf_number_that_is_not_physical_is_refused(tmp_path, capsys, edit, words):
+    """A NaN mass was reported as an 8 kg robot, -1 and 1e300 kg 'fixed' with a note, a zero
+    axis accepted: each is an input error, one line naming the link or joint."""
+    text = (HERE / "pitfall_point_mass.urdf").read_text()
+    assert edit[0] in text
+    urdf = tmp_path / "bad.urdf"
+    urdf.write_text(text.replace(edit[0], edit[1], 1))
+    refused(tmp_path, capsys, robot_file(tmp_path, urdf), *words)
+
+
+def test_a_urdf_or_srdf_past_the_size_cap_is_refused_before_it_is_read(tmp_path, capsys):
+    """A 2 GB sparse URDF exhausted memory: the size is checked first (no bytes read)."""
+    from stance.model.urdf_fixes import MAX_XML_BYTES
+
+    urdf = tmp_path / "huge.urdf"
+    with urdf.open("wb") as fh:
+        fh.truncate(2 << 30)  # sparse: no disk used
+    refused(tmp_path, capsys, robot_file(tmp_path, urdf), "huge.urdf is 2048 MiB",
+            f"at most {MAX_XML_BYTES >> 20} MiB")  # fmt: skip
+    srdf = tmp_path / "huge.srdf"
+    with srdf.open("wb") as fh:
+        fh.truncate(2 << 30)
+    extra = f'srdf = "{srdf}"\nreference = "half_sitting"\n'
+    path = robot_file(tmp_path, HERE / "biped.urdf", extra, name="s.toml")
+    with pytest.raises(DescriptionError, match="huge.srdf is 2048 MiB"):
+        load_robot(path)
+
+
+def test_a_urdf_with_too_many_joints_is_refused(tmp_path, capsys):
+    from stance.model.urdf_fixes import MAX_MOVING_JOINTS
+
+    n = MAX_MOVING_JOINTS + 1
+    inertial = '<inertial><mass value="1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>'
+    links = "".join(f'<link name="l{i}">{inertial}</link>' for i in range(n + 1))
+    joints = "".join(
+        f'<joint name="j{i}" type="revolute"><parent link="l{i}"/><child link="l{i + 1}"/>'
+        '<axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>'
+        for i in range(n)
+    )
+    urdf = tmp_path / "chain.urdf"
+    urdf.write_text(f'<robot name="chain">{links}{joints}</robot>')
+    refused(tmp_path, capsys, robot_file(tmp_path, urdf), f"{n} moving joints",
+            f"at most {MAX_MOVING_JOINTS}")  # fmt: skip
+
+
+def test_two_feet_on_one_frame_are_refused(tmp_path, capsys):
+    """Both feet on the same frame diverged at 0.064 s; now the robot file is refused."""
+    text = (HERE / "biped.toml").read_text()
+    frames = re.findall(r'^frame = "([^"]+)"', text, flags=re.M)
+    assert len(set(frames)) == 2, frames
+    toml = tmp_path / "biped.toml"
+    toml.write_text(text.replace(f'frame = "{frames[1]}"', f'frame = "{frames[0]}"'))
+    for f in ("biped.urdf", "biped.srdf"):
+        (tmp_path / f).write_text((HERE / f).read_text())
+    refused(tmp_path, capsys, toml, f"both on frame {frames[0]!r}", "a frame of its own")
+
+
+def test_the_three_joint_leg_biped_simulates_and_checks_a_weight_shift(tmp_path, capsys):
+    """The suite's own biped (3 joints a leg: no 6-D foot pose) gave a traceback in
+    `simulate shift` (a singular touch-down impact) and `check shift` spent minutes in its
+    way-out search (every infeasible sample ran the IK's whole budget). Now: a run, and a
+    verdict with its way out (each trial stops at its first finding)."""
+    biped = str(HERE / "biped.toml")
+    argv = ["simulate", "shift", "--robot", biped, "--quiet", "--no-figures"]
+    assert main([*argv, "--out", str(tmp_path / "run")]) in (0, 1)
+    assert "Traceback" not in capsys.readouterr().err
+    assert main(["check", "shift", "--robot", biped]) == 1
+    out = capsys.readouterr().out
+    assert "NOT feasible" in out and "way out:" in out
+
+
+def test_a_trial_of_the_way_out_stops_at_its_first_finding(tmp_path):
+    from stance.checks import check_scenario
+    from stance.scenario import load_scenario
+
+    s = load_scenario("shift").with_overrides(robot=str(HERE / "biped.toml"))
+    full, first = check_scenario(s), check_scenario(s, first_only=True)
+    assert not full.feasible and not first.feasible
+    assert first.findings[0] == full.findings[0] and len(first.findings) <= len(full.findings)
+    assert sum(map(len, first.extension.values())) < sum(map(len, full.extension.values()))

@@ -61,9 +61,15 @@ class CheckReport:
 
 
 def check_scenario(
-    s: Scenario, robot: RobotModel | None = None, step: float = SAMPLE_STEP, ik_tol: float = 1e-5
+    s: Scenario,
+    robot: RobotModel | None = None,
+    step: float = SAMPLE_STEP,
+    ik_tol: float = 1e-5,
+    first_only: bool = False,
 ) -> CheckReport:
-    """Sample the reference every ``step`` seconds over [0, t_f] and check each leg."""
+    """Sample the reference every ``step`` seconds over [0, t_f] and check each leg.
+    ``first_only``: stop at the first finding (a yes/no verdict, as :func:`suggest` asks:
+    an unreachable sample costs the IK's whole iteration budget, and every later one too)."""
     from stance.run.setup import make_controller, make_setup
 
     setup = make_setup(s, robot)  # it checks the initial posture (setup_checks)
@@ -116,9 +122,13 @@ def check_scenario(
                         "joint limit",
                         f"{j.name} = {q[i]:+.4f} rad outside [{j.lower:+.3f}, {j.upper:+.3f}]",
                     )
+            if first_only and first:
+                break
         report.extension[foot] = ext
         report.sigma_min[foot] = sig
         report.ik_residual[foot] = res
+        if first_only and first:
+            break
     report.findings = sorted(first.values(), key=lambda f: f.t)
     report.feasible = not report.findings
     return report
@@ -155,7 +165,7 @@ def suggest(s: Scenario, robot: RobotModel | None = None) -> WayOut:
     reach = min(leg_geometry(robot, f).reach for f in robot.feet)
 
     def ok(**kw: float) -> bool:
-        return check_scenario(s.with_overrides(**kw), robot).feasible
+        return check_scenario(s.with_overrides(**kw), robot, first_only=True).feasible
 
     lower: float | None = None
     lo = 0.0

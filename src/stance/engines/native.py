@@ -192,5 +192,9 @@ def impact(
     Jc = dyn.contact_terms(robot, q, v, contacts).Jc
     HiJt = np.linalg.solve(H, Jc.T)  # (nv, m)
     S = Jc @ HiJt
-    lam = np.linalg.solve(S, -Jc @ v)
+    try:
+        lam = np.linalg.solve(S, -Jc @ v)
+    except np.linalg.LinAlgError:  # Jc rank-deficient (a leg of fewer than 6 joints, issue
+        # 23): the least-squares, minimum-norm impulse, as the dynamics do (dyn.solve_kkt)
+        lam = np.linalg.lstsq(S, -Jc @ v, rcond=None)[0]
     return v + HiJt @ lam, lam.reshape(-1, 6)

@@ -10,7 +10,6 @@ flat on the floor. Joints the state does not name stay at 0.
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +25,9 @@ def _few(names: list[str], n: int = 4) -> str:
 def reference_configuration(model: pin.Model, srdf: Path, name: str, source: str) -> np.ndarray:
     """Pinocchio q (nq,) of the SRDF's group_state ``name`` (see the module docstring)."""
     where = f"{source}: robot.srdf ({srdf.name})"
-    try:
-        root = ET.fromstring(srdf.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ET.ParseError) as exc:
-        raise DescriptionError(f"{where}: not readable XML ({exc})") from None
+    from stance.model.urdf_fixes import read_xml  # the size cap, then the XML
+
+    _, root = read_xml(srdf, f"robot.srdf ({srdf.name})", source)
     states = {s.get("name", ""): s for s in root.iter("group_state")}
     if name not in states:
         raise DescriptionError(

@@ -165,6 +165,15 @@ def read_robot_file(data: dict[str, Any], path: Path) -> RobotFile:
     names = [f.name for f in feet]
     if len(set(names)) != len(names):
         top.fail("foot", f"foot names {names} repeat; valid: a unique name per foot")
+    frames = [f.frame for f in feet]
+    for k, f in enumerate(feet):
+        if f.frame in frames[:k]:  # issue 23: both feet on one frame diverged at 0.064 s
+            other = feet[frames.index(f.frame)].name
+            top.fail(
+                "foot",
+                f"feet {other!r} and {f.name!r} are both on frame {f.frame!r}; valid: a frame "
+                "of its own for each foot",
+            )
     return RobotFile(
         source,
         name,

@@ -42,6 +42,10 @@ MOVING = ("revolute", "prismatic", "continuous")
 MASSLESS_FRACTION = 1e-6  # [-] of the total mass, for a massless intermediate body
 MIN_RADIUS = 1e-3  # [m] the smallest moments are a solid sphere's of this radius
 TRIANGLE_MARGIN = 1e-9  # [-] the projection lands this far (relative) inside the cone
+MAX_XML_BYTES = 64 << 20  # [bytes] a URDF or SRDF
+MAX_MOVING_JOINTS = 256  # the per-tick matrices are dense in the joints
+MAX_LINK_MASS = 1e4  # [kg] a link heavier than a truck is an error, not a robot
+MAX_MOMENT = 1e4  # [kg m^2] an inertia entry, likewise
 
 
 @dataclass
@@ -66,18 +70,108 @@ def _float(el: ET.Element, key: str) -> float | None:
         return None
 
 
+def read_xml(path: Path, what: str, source: str) -> tuple[str, ET.Element]:
+    """A URDF's or SRDF's text and XML, its size checked before it is read (a sparse 2 GB
+    file exhausted memory, issue 23)."""
+    try:
+        size = path.stat().st_size
+        if size > MAX_XML_BYTES:
+            raise DescriptionError(
+                f"{source}: {what}: {path} is {size / 2**20:.0f} MiB; valid: at most "
+                f"{MAX_XML_BYTES >> 20} MiB (the largest public humanoids' are under 1 MiB)"
+            )
+        text = path.read_text(encoding="utf-8")
+        return text, ET.fromstring(text)
+    except (OSError, UnicodeDecodeError, ET.ParseError) as exc:
+        raise DescriptionError(f"{source}: {what}: {path} is not readable XML ({exc})") from None
+
+
+def _numbers(el: ET.Element, key: str, n: int, where: str, what: str) -> list[float] | None:
+    raw = el.get(key)
+    if raw is None:
+        return None
+    try:
+        values = [float(x) for x in raw.split()]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise DescriptionError(
+            f"{where}: {what} {key}={raw!r}; valid: {n} finite number{'s' if n > 1 else ''}"
+        )
+    return values
+
+
+def check_numbers(root: ET.Element, where: str) -> None:
+    """Every number Pinocchio and MuJoCo would take from the URDF is finite, and the masses,
+    moments and axes are physical: a NaN mass was reported as an 8 kg robot, a 1e300 or a
+    negative mass was "fixed" with a note, a zero axis moved nothing (issue 23)."""
+    moving = 0
+    for link in root.findall("link"):
+        name = link.get("name", "")
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        origin = inertial.find("origin")
+        if origin is not None:
+            _numbers(origin, "xyz", 3, where, f"link {name!r}: inertial origin")
+            _numbers(origin, "rpy", 3, where, f"link {name!r}: inertial origin")
+        mass = inertial.find("mass")
+        m = _numbers(mass, "value", 1, where, f"link {name!r}: mass") if mass is not None else None
+        if m is not None and not 0.0 <= m[0] <= MAX_LINK_MASS:
+            raise DescriptionError(
+                f"{where}: link {name!r}: mass {m[0]:g} kg; valid: 0 .. {MAX_LINK_MASS:g} kg"
+            )
+        inertia = inertial.find("inertia")
+        for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+            v = (
+                _numbers(inertia, key, 1, where, f"link {name!r}: inertia")
+                if inertia is not None
+                else None
+            )
+            if v is not None and abs(v[0]) > MAX_MOMENT:
+                raise DescriptionError(
+                    f"{where}: link {name!r}: inertia {key}={v[0]:g} kg m^2; valid: at most "
+                    f"{MAX_MOMENT:g} in magnitude"
+                )
+    for j in root.findall("joint"):
+        name, kind = j.get("name", ""), j.get("type", "")
+        origin = j.find("origin")
+        if origin is not None:
+            _numbers(origin, "xyz", 3, where, f"joint {name!r}: origin")
+            _numbers(origin, "rpy", 3, where, f"joint {name!r}: origin")
+        if kind not in MOVING:
+            continue
+        moving += 1
+        axis_el = j.find("axis")
+        axis = (
+            _numbers(axis_el, "xyz", 3, where, f"joint {name!r}: axis")
+            if axis_el is not None
+            else None
+        )
+        if axis is not None and math.hypot(*axis) < 1e-9:
+            raise DescriptionError(
+                f"{where}: joint {name!r}: axis {' '.join(f'{a:g}' for a in axis)!r} has no "
+                "direction; "
+                "valid: a non-zero vector (e.g. '0 0 1')"
+            )
+        limit = j.find("limit")
+        if limit is not None:
+            for key in ("lower", "upper", "effort", "velocity"):
+                _numbers(limit, key, 1, where, f"joint {name!r}: limit")
+    if moving > MAX_MOVING_JOINTS:
+        raise DescriptionError(
+            f"{where}: {moving} moving joints; valid: at most {MAX_MOVING_JOINTS} (the largest "
+            "public humanoids have under 60)"
+        )
+
+
 def prepare_urdf(path: Path, effort: float | None, velocity: float | None, source: str) -> Prepared:
     """Read the URDF's XML and fix or refuse its joints (see the module docstring)."""
-    try:
-        text = path.read_text(encoding="utf-8")
-        root = ET.fromstring(text)
-    except (OSError, UnicodeDecodeError, ET.ParseError) as exc:
-        raise DescriptionError(
-            f"{source}: robot.urdf: {path} is not readable XML ({exc})"
-        ) from None
+    text, root = read_xml(path, "robot.urdf", source)
     where = f"{source}: robot.urdf ({path.name})"
     if root.tag != "robot":
         raise DescriptionError(f"{where}: root element <{root.tag}>; valid: <robot>")
+    check_numbers(root, where)
     joints = root.findall("joint")
     links = [link.get("name", "") for link in root.findall("link")]
     child = {j.get("name", ""): j.find("child") for j in joints}
