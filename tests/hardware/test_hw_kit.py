@@ -194,6 +194,17 @@ def test_an_exported_trajectory_imports_back(
         (lambda s: s.replace("enable=0 1", "enable=1 1"), r"enable: IDs \[0\] are enabled but not"),
         (lambda s: s.replace("name=bow", "nom=bow"), r"'nom': unknown key in a page"),
         (lambda s: s.replace("step=512 512 512", "step=512 512 5x2", 1), r"step position: valid"),
+        # issue 23: a Unicode digit is a digit to str.isdigit(), not to int()
+        (
+            lambda s: s.replace("step=512 512 512", "step=512 512 51\u00b2", 1),
+            r"step position: valid",
+        ),
+        (lambda s: s.replace("play_param=2 0 1", "play_param=\u00b2 0 1", 1), r"play_param: valid"),
+        # 255 repeats at Speed Rate 0.01: refused from the page list before rows are made
+        (
+            lambda s: s.replace("play_param=0 1 1 1.0 32", "play_param=0 1 255 0.01 32", 1),
+            r"the pages play .* rows at 100 Hz, above the cap of 200000 rows",
+        ),
     ],
 )
 def test_bad_motion_files(capsys, tmp_path, edit, match) -> None:
@@ -236,3 +247,38 @@ def test_teach_runs_the_health_check_first(capsys, emulator, monkeypatch, tmp_pa
     err = capsys.readouterr().err
     assert rc == 1 and "servo ID 9 (r_hip_roll): CW/CCW Angle Limit (6/8) are 0/0: wheel" in err
     assert set(emulator.status()["packets"]) == {"READ"}
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "=-inf"])
+def test_export_refuses_a_step_time_that_is_not_a_number(capsys, tmp_path, value) -> None:
+    src = tmp_path / "traj.csv"
+    assert main(["robot", "mtn", "import", str(FIXTURE), "--page", "2", "--out", str(src)]) == 0
+    capsys.readouterr()
+    out = tmp_path / "o.mtn"
+    step = ["--step-time" + value] if value.startswith("=") else ["--step-time", value]
+    rc = main(["robot", "mtn", "export", str(src), *step, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "--step-time" in err, err
+    assert "valid: 0.072 .. 2.04 s" in err and not out.exists()
+
+
+def test_a_full_disk_leaves_no_temporary_file_and_says_so(capsys, tmp_path, monkeypatch) -> None:
+    """The write fails midway (ENOSPC): one line, exit 1, no .tmp left, the old file kept."""
+    import errno
+
+    import stance.hardware.mtn as mtn
+
+    out = tmp_path / "o.csv"
+    assert main(["robot", "mtn", "import", str(FIXTURE), "--page", "2", "--out", str(out)]) == 0
+    before = out.read_bytes()
+    capsys.readouterr()
+
+    def full(path, *args):
+        Path(path).write_text("time,")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(mtn, "write_joint_trajectory", full)
+    rc = main(["robot", "mtn", "import", str(FIXTURE), "--page", "2", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 1 and "No space left on device" in err and len(err.strip().splitlines()) == 1
+    assert out.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["o.csv"]

@@ -56,7 +56,6 @@ from __future__ import annotations
 import argparse
 import math
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -71,6 +70,7 @@ from stance.hardware.trajectory_file import (
     load_joint_trajectory,
     write_joint_trajectory,
 )
+from stance.outputs import atomic_file
 
 IDS = 26  # a motion addresses IDs 0..25
 STEP_UNIT = 0.008  # [s]
@@ -107,9 +107,14 @@ class MotionFile:
     pages: dict[int, Page]
 
 
+def _decimal(x: str) -> bool:
+    """ASCII digits only: str.isdigit() also takes '²', which int() refuses (issue 23)."""
+    return x.isascii() and x.isdigit()
+
+
 def _ints(src: str, n: int, key: str, text: str, count: int, lo: int, hi: int) -> list[int]:
     parts = text.split()
-    if len(parts) != count or not all(x.isdigit() for x in parts):
+    if len(parts) != count or not all(_decimal(x) for x in parts):
         raise MotionFileError(f"{src}: line {n}: {key}: valid: {count} integers, got {text[:60]!r}")
     values = [int(x) for x in parts]
     bad = [v for v in values if not lo <= v <= hi]
@@ -300,6 +305,8 @@ def to_trajectory(
 
 def export_text(traj: JointTrajectory, smap: ServoMap, step_time: float, name: str) -> str:
     """The .mtn text of a trajectory: keyframes every ``step_time``, 7 steps a page."""
+    if not math.isfinite(step_time):
+        raise OptionError(f"--step-time {step_time:g}: valid: {MIN_TIME} .. {MAX_TIME} s")
     units = round(step_time / STEP_UNIT)
     step_time = units * STEP_UNIT
     if not (MIN_TIME - 1e-9 <= step_time <= MAX_TIME + 1e-9):
@@ -335,11 +342,37 @@ def _first_line(p: Path) -> bytes:
 
 
 def _write(out: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
-    with os.fdopen(fd, "wb") as fh:
-        fh.write(data)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out)
+    """Through a temporary file beside ``out``: a full disk or a signal leaves no ``.tmp``
+    and the previous file as it was (one line, exit 1)."""
+    with atomic_file(out, "--out", overwrite=True) as tmp:  # the caller checked ``out``
+        tmp.write_bytes(data)
+
+
+def duration(pages: list[Page]) -> float:
+    """[s] how long ``pages`` play (their steps' times and pauses over the Speed Rate), from
+    the page list alone, before any row is made."""
+    total, first = 0.0, True
+    for page in pages:
+        for step in page.steps:
+            total += (0.0 if first else step.time) / page.speed_rate
+            total += step.pause / page.speed_rate
+            first = False
+    return total
+
+
+def _check_rows(pages: list[Page], rate: float, src: str) -> None:
+    """A motion of more rows than a play may have is refused before it is made (255 repeats
+    at Speed Rate 0.01 exhausted memory, issue 23): the player's own cap."""
+    from stance.hardware.budget import MAX_PLAY_ROWS
+
+    seconds = duration(pages)
+    rows = seconds * rate + len(pages) * MAX_STEPS + 1
+    if rows > MAX_PLAY_ROWS:
+        raise OptionError(
+            f"mtn import {src}: the pages play {seconds:.6g} s = {rows:.3g} rows at "
+            f"{rate:g} Hz, above the cap of {MAX_PLAY_ROWS} rows a play may have (valid: a "
+            "lower --rate, or fewer pages or repeats)"
+        )
 
 
 def mtn_command(args: argparse.Namespace) -> int:
@@ -369,18 +402,16 @@ def mtn_command(args: argparse.Namespace) -> int:
         raise OptionError("mtn import: --page N or NAME is required (see: stance robot mtn list)")
     mf = load_mtn(args.file)
     names = {p.name: n for n, p in mf.pages.items()}
-    start = int(args.page) if args.page.isdigit() else names.get(args.page, -1)
+    start = int(args.page) if _decimal(args.page) else names.get(args.page, -1)
     if start not in mf.pages:
         raise OptionError(f"--page {args.page!r}: no such page in {args.file} (1..{len(mf.pages)})")
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
         raise OptionError(f"--rate {args.rate:g}: valid: [1, 1000] rows a second")
     pages = page_sequence(mf, start, args.chain)
+    _check_rows(pages, args.rate, args.file)
     t, q = to_trajectory(mf, pages, smap, args.rate)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
-    os.close(fd)
-    write_joint_trajectory(tmp, t, q, smap.joint_names)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out)
+    with atomic_file(out, "--out", overwrite=True) as tmp:  # checked above; no .tmp left
+        write_joint_trajectory(tmp, t, q, smap.joint_names)
     print(f"wrote {out}: pages {[p.number for p in pages]}, {len(t)} rows over {t[-1]:.3f} s; "
           f"play it with: stance robot play {out} --port PORT")  # fmt: skip
     return 0
