@@ -30,7 +30,7 @@ def main(argv: list[str] | None = None) -> int:
         r["profile"] = profile()
     print_report(r)
     if args.out is not None:
-        from stance.outputs import write_text  # atomic; never a folder or a device
+        from stance.output_files import write_text  # atomic; never a folder or a device
 
         write_text(args.out, json.dumps(r, indent=2) + "\n", "--out", overwrite=True)
         print(f"results in {args.out}")

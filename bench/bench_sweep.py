@@ -222,7 +222,7 @@ def main(argv: list[str] | None = None) -> int:
     for k, v in r.items():
         print(f"  {k:<28} {v if not isinstance(v, float) else f'{v:.4g}'}")
     if args.out is not None:
-        from stance.outputs import write_text
+        from stance.output_files import write_text
 
         write_text(args.out, json.dumps(r, indent=2) + "\n", "--out", overwrite=True)
         print(f"results in {args.out}")

@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 
 from input_cases import assert_refused
-from stance import outputs
+from stance import output_files, outputs
 from stance.cli import main
 from stance.errors import OutputError, OutputWriteError
 
@@ -284,17 +284,17 @@ def test_export_replaces_its_own_file_and_foreign_ones_only_with_overwrite(tmp_p
 def test_atomic_file_api(tmp_path):
     """The API the hardware play log uses: validation first, then an atomic write."""
     p = tmp_path / "log.csv"
-    assert outputs.check_output_file(p, "--log") == p.resolve()
+    assert output_files.check_output_file(p, "--log") == p.resolve()
     with pytest.raises(OutputError, match="--log"):
-        outputs.check_output_file(tmp_path, "--log")
-    outputs.write_text(p, "a\n", "--log")
+        output_files.check_output_file(tmp_path, "--log")
+    output_files.write_text(p, "a\n", "--log")
     with pytest.raises(OutputError, match="--overwrite"):
-        outputs.write_text(p, "b\n", "--log")
-    with pytest.raises(RuntimeError), outputs.atomic_file(p, "--log", overwrite=True) as tmp:
+        output_files.write_text(p, "b\n", "--log")
+    with pytest.raises(RuntimeError), output_files.atomic_file(p, "--log", overwrite=True) as tmp:
         tmp.write_text("half")
         raise RuntimeError("interrupted")
     assert p.read_text() == "a\n" and sorted(x.name for x in tmp_path.iterdir()) == ["log.csv"]
-    with pytest.raises(OutputWriteError), outputs.atomic_file(p, "--log", overwrite=True):
+    with pytest.raises(OutputWriteError), output_files.atomic_file(p, "--log", overwrite=True):
         raise OSError(5, "Input/output error")
     assert p.read_text() == "a\n"
 

@@ -419,3 +419,71 @@ def test_a_sweep_holds_its_folder_and_a_second_stance_is_refused(tmp_path, capsy
     finally:
         os.close(lock)
     assert main(["sweep", "--out", str(out), "--resume", "--quiet"]) == 0  # free again
+
+
+SWEEP_INPUTS = [
+    # issue 23: each was a traceback, exit 1 for an input, or hours of work before a refusal
+    ("seed-negative", ["--random", "dx=0:0.01", "--samples", "2", "--seed", "-1"],
+     "--seed: got '-1'; valid: a whole number >= 0"),
+    ("scheduler-no-port", ["--dx", "0:0.01:2", "--dy", "0", "--scheduler", "not-an-address"],
+     "--scheduler not-an-address: not an address"),
+    ("scheduler-bracket", ["--dx", "0:0.01:2", "--dy", "0", "--scheduler", "tcp://[::1"],
+     "--scheduler tcp://[::1: not an address"),
+    ("workers-1000", ["--dx", "0:0.01:2", "--dy", "0", "--workers", "1000"],
+     "--workers 1000: more processes than"),
+    ("max-runs-1e8", ["--random", "dx=0:0.01", "--samples", "1e8", "--max-runs", "1e8"],
+     "--max-runs: got '1e8'; valid: 1 .. 100,000"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "extra, says", [c[1:] for c in SWEEP_INPUTS], ids=[c[0] for c in SWEEP_INPUTS]
+)
+def test_bad_sweep_options_are_one_line_and_exit_2(extra, says, tmp_path, capsys):
+    out = tmp_path / "sw"
+    try:
+        rc = main(["sweep", *extra, "--out", str(out), "--quiet"])
+    except SystemExit as exc:  # the parser's own refusals
+        rc = exc.code
+    err = capsys.readouterr().err
+    assert rc == 2 and says in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()
+
+
+@pytest.fixture
+def finished(tmp_path):
+    out = tmp_path / "sw"
+    argv = ["sweep", "--simulate", *SHORT, "--grid", "dx=0:0.01:2", "--step", "python",
+            "--out", str(out), "--quiet"]  # fmt: skip
+    assert main(argv) == 0
+    return out
+
+
+@pytest.mark.parametrize(
+    "damage, says",
+    [
+        (lambda d: d.write_text("{not json"), "not JSON"),
+        (lambda d: d.write_text('{"runs": 2}'), "no 'definition' object"),
+        (lambda d: d.write_text('{"definition": {}, "runs": 2}'), "does not read back"),
+        (lambda d: d.write_text("[]"), "no 'definition' object"),
+    ],
+    ids=["not-json", "no-definition", "empty-definition", "a-list"],
+)
+def test_resume_of_a_damaged_definition_is_one_line(finished, damage, says, capsys):
+    damage(finished / "sweep.json")
+    before = {p.name: p.read_bytes() for p in finished.iterdir()}
+    capsys.readouterr()
+    rc = main(["sweep", "--out", str(finished), "--resume", "--quiet"])
+    err = capsys.readouterr().err
+    assert rc == 2 and says in err and len(err.strip().splitlines()) == 1, err
+    assert "Traceback" not in err and {p.name: p.read_bytes() for p in finished.iterdir()} == before
+
+
+def test_resume_with_a_truncated_result_runs_its_runs_again(finished, capsys):
+    results = finished / "sweep.parquet"
+    results.write_bytes(results.read_bytes()[:100])
+    capsys.readouterr()
+    assert main(["sweep", "--out", str(finished), "--resume", "--quiet"]) == 0
+    assert "not readable Parquet" in capsys.readouterr().err
+    done = read_results(finished)
+    assert done["run"].tolist() == [0, 1] and (done["status"] == "ok").all()

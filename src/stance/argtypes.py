@@ -31,3 +31,14 @@ def positive_int(text: str) -> int:
     if not ok:
         raise argparse.ArgumentTypeError(f"got {text!r}; valid: a whole number >= 1")
     return int(x)
+
+
+def seed(text: str) -> int:
+    """A seed for numpy's generators: a whole number >= 0 (numpy refuses a negative one)."""
+    try:
+        x = int(text)
+    except ValueError:
+        x = -1
+    if x < 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}; valid: a whole number >= 0")
+    return x

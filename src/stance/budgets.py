@@ -23,6 +23,7 @@ from stance.scenario import Scenario
 
 MAX_STEPS = 200_000  # integration steps (simulate) or trajectory samples (check) per run
 MAX_RUNS = 1_000  # sweep grid points
+MAX_RUNS_CEILING = 100_000  # the most --max-runs may raise it to
 
 
 def log_bytes_per_step(s: Scenario) -> int:

@@ -70,7 +70,7 @@ from stance.hardware.trajectory_file import (
     load_joint_trajectory,
     write_joint_trajectory,
 )
-from stance.outputs import atomic_file
+from stance.output_files import atomic_file
 
 IDS = 26  # a motion addresses IDs 0..25
 STEP_UNIT = 0.008  # [s]

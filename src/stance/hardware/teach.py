@@ -177,7 +177,7 @@ CALIBRATE_MARK = b"# stance robot calibrate"  # how --out recognises a fragment 
 def calibrate_command(args: argparse.Namespace) -> int:
     desc, smap = session.robot(args)
     session.check_bus_options(args)
-    from stance.outputs import starts_with
+    from stance.output_files import starts_with
 
     recognise = starts_with(CALIBRATE_MARK, lines=1)
     out = check_output_file(args.out, "--out", overwrite=args.overwrite, recognise=recognise)

@@ -396,7 +396,7 @@ def _parse_q0(text: str | None, desc: RobotInfo, floor_z: float) -> np.ndarray |
 
 
 def _export(args: argparse.Namespace) -> int:
-    from stance.outputs import check_output_file, starts_with, write_text
+    from stance.output_files import check_output_file, starts_with, write_text
 
     recognise = starts_with(GENERATED)
     if args.output is not None:  # refuse a folder, a device or someone's file before any work

@@ -31,7 +31,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from stance.budgets import MAX_RUNS
+from stance.budgets import MAX_RUNS, MAX_RUNS_CEILING
 from stance.errors import ScenarioError
 
 LEGACY = {"dx": "0:0.06:7", "dy": "0:0.04:5"}
@@ -167,14 +167,18 @@ def _sweep(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.scheduler is not None:
         raise ScenarioError("give --workers N (a local cluster) or --scheduler ADDRESS, not both")
+    check_cluster_options(args.workers, args.scheduler)  # input errors before any work
     d = _definition(args)
     folder = None
     if d is None:  # --resume with no axis: the folder's own sweep
         if args.out is None:
             raise ScenarioError("--resume with no axis needs --out DIR (the sweep's folder)")
         folder = SweepFolder.resume(args.out, None)
-        d = from_json(folder.stored_definition or {})
+        d = from_json(folder.stored_definition or {})  # read back in resume() already
     out = Path(args.out) if args.out is not None else Path("runs") / f"{d.scenario.name}-sweep"
+    if not args.quiet and 10_000 < d.n_runs <= args.max_runs:  # ~0.3 ms a run (2-core EPYC)
+        print(f"sweep: checking {d.n_runs:,} runs before the first starts ...",
+              file=sys.stderr, flush=True)  # fmt: skip
     runs = prepare(d, args.max_runs, args.max_steps)
     outcome = _outcome(args.map, d.check)
     if args.resume and folder is None:
@@ -230,8 +234,48 @@ def _announce(executor: Any, d: Any, n: int) -> None:
             print(f"  note: {no_lib[0]['worker']}: {no_lib[0]['compiled']}", file=sys.stderr)
 
 
-def register(sub: argparse._SubParsersAction) -> None:
+def max_runs(text: str) -> int:
+    """--max-runs: a whole number in 1..MAX_RUNS_CEILING (each run is built and checked
+    before the first starts, about 0.3 ms each: 1e8 would take hours)."""
     from stance.argtypes import positive_int
+
+    n = positive_int(text)
+    if n > MAX_RUNS_CEILING:
+        raise argparse.ArgumentTypeError(
+            f"got {text!r}; valid: 1 .. {MAX_RUNS_CEILING:,} (split a larger sweep into "
+            "several --out folders)"
+        )
+    return n
+
+
+def check_cluster_options(workers: int | None, scheduler: str | None) -> None:
+    """--workers at most twice the CPUs this process may use (each a Python process with
+    its own simulations; a bigger pool is a cluster's: --scheduler); --scheduler an
+    address Dask can parse (a bad one is an input error, exit 2; an address that does not
+    answer is a run-time fault, exit 1)."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    cap = 2 * (cpus or 1)
+    if workers is not None and workers > cap:
+        raise ScenarioError(
+            f"--workers {workers}: more processes than this machine's {cpus} CPUs can run; "
+            f"valid: 1 .. {cap} (for more, start a cluster and give --scheduler ADDRESS)"
+        )
+    if scheduler is not None:
+        from distributed.comm.addressing import parse_address, parse_host_port
+
+        try:
+            scheme, location = parse_address(scheduler)
+            if scheme in ("tcp", "tls", "ws", "wss"):
+                parse_host_port(location)
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(
+                f"--scheduler {scheduler}: not an address ({exc}); valid: the address "
+                "`dask scheduler` prints, e.g. tcp://host:8786"
+            ) from None
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from stance.argtypes import positive_int, seed
     from stance.sim_cli import add_out_arguments, add_scenario_arguments, add_step_argument
 
     p = sub.add_parser(
@@ -266,7 +310,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="N",
         help="draws of the random axes (each with every grid point)",
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="of the draws (default 0)")
+    p.add_argument("--seed", type=seed, default=0, metavar="S", help="of the draws (default 0)")
     p.add_argument("--simulate", action="store_true", help="simulate each run")
     p.add_argument("--check", action="store_true", help="also check each run (stance check)")
     p.add_argument("--walk", action="store_true", help="sweep the walking scenario (issue 13)")
@@ -308,10 +352,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--max-runs",
-        type=positive_int,
+        type=max_runs,
         default=MAX_RUNS,
         metavar="N",
-        help=f"refuse a sweep of more than N runs (default {MAX_RUNS:,})",
+        help=f"refuse a sweep of more than N runs (default {MAX_RUNS:,}, at most "
+        f"{MAX_RUNS_CEILING:,})",
     )
     add_out_arguments(p, "runs/<scenario>-sweep/")
     p.add_argument("--quiet", action="store_true")

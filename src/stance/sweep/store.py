@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 import os
 import socket
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -115,7 +116,19 @@ class SweepFolder:
     def _resume(self, path: str | os.PathLike[str], definition: dict[str, Any] | None) -> None:
         target = self.path
         marker = read_marker(target) or {"files": []}
-        doc = json.loads((target / DEFINITION).read_text(encoding="utf-8"))
+        doc = _definition_doc(target, path)
+        if definition is None:  # the folder's own: it must read back, before anything moves
+            from stance.errors import StanceError
+            from stance.sweep.plan import from_json
+
+            try:
+                from_json(doc["definition"])
+            except (KeyError, TypeError, ValueError, IndexError, StanceError) as exc:
+                raise OutputError(
+                    f"--resume: {Path(path) / DEFINITION}: its definition does not read back "
+                    f"({type(exc).__name__}: {exc}); valid: the sweep.json `stance sweep` "
+                    "wrote, or start the sweep again in a new --out"
+                ) from None
         if definition is not None and doc["definition"] != definition:
             diff = _first_difference(doc["definition"], definition)
             raise ScenarioError(
@@ -130,6 +143,14 @@ class SweepFolder:
                 p.unlink()
             if f.startswith("part-") and f.endswith(".parquet") and not _readable(p):
                 p.unlink(missing_ok=True)  # cut by a kill while being renamed? run again
+                self.files.remove(f)
+            elif f == RESULTS and p.is_file() and not _readable(p):  # truncated: its runs
+                print(  # have no rows now, so they run again (as lost runs do)
+                    f"stance: note: --resume: {p} is not readable Parquet (truncated?); its "
+                    "runs run again",
+                    file=sys.stderr,
+                )
+                p.unlink()
                 self.files.remove(f)
         self._write_marker(complete=False)
         self.stored_definition = doc["definition"]
@@ -203,6 +224,30 @@ class SweepFolder:
 
     def __del__(self) -> None:
         self.close()
+
+
+def _definition_doc(target: Path, shown: str | os.PathLike[str]) -> dict[str, Any]:
+    """``sweep.json`` of a folder to resume, checked: one line when it is not the JSON that
+    :meth:`SweepFolder.create` wrote (a traceback before, issue 23)."""
+    p = target / DEFINITION
+    why = ""
+    try:
+        if p.stat().st_size > 16 << 20:  # [bytes] a definition is kilobytes
+            why = "larger than 16 MiB"
+        else:
+            doc = json.loads(p.read_text(encoding="utf-8"))
+            if not isinstance(doc, dict) or not isinstance(doc.get("definition"), dict):
+                why = "no 'definition' object"
+            elif not (isinstance(doc.get("runs"), int) and doc["runs"] >= 0):
+                why = "no whole 'runs' count"
+            else:
+                return doc
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        why = f"not JSON ({type(exc).__name__})"
+    raise OutputError(
+        f"--resume: {Path(shown) / DEFINITION}: {why}; valid: the sweep.json `stance sweep` "
+        "wrote, or start the sweep again in a new --out"
+    )
 
 
 def _readable(p: Path) -> bool:

@@ -68,7 +68,7 @@ def _notes(rates: list[float], asked: float, notes: list[str], runs: list[str]) 
 
 
 def _write_html(args: argparse.Namespace) -> int:
-    from stance.outputs import check_output_file, starts_with, write_text
+    from stance.output_files import check_output_file, starts_with, write_text
     from stance.view.page import GENERATED
     from stance.view.runs import build_page
 
