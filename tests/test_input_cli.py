@@ -169,3 +169,23 @@ def test_caps_are_the_documented_ones():
         "129",
     ):
         assert phrase in EXIT_CODES and phrase in readme, phrase
+
+
+def test_standard_output_on_a_full_device_is_one_line(tmp_path):
+    """`> /dev/full` (issue 23): the results are written, then one line and exit 1 (it was
+    a traceback after the results)."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    argv = [*SIM, "--duration", "0.02", "--tf", "0.02", "--out", str(out)]
+    for command in (["model", "show"], argv):
+        with open("/dev/full", "w") as full:
+            r = subprocess.run([sys.executable, "-m", "stance.cli", *command], stdout=full,
+                               stderr=subprocess.PIPE, text=True, timeout=300)  # fmt: skip
+        assert r.returncode == 1, r.stderr
+        assert r.stderr.strip().splitlines() == [
+            "stance: error: writing the output failed (No space left on device); what the "
+            "command wrote to files stands"
+        ], r.stderr
+    assert (out / "summary.json").is_file()

@@ -19,7 +19,7 @@ import sys
 import textwrap
 import threading
 from collections.abc import Iterator, Sequence
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from stance.errors import (
     StanceError,
@@ -154,6 +154,57 @@ def _signals_unwind() -> Iterator[None]:
             signal.signal(sig, handler)
 
 
+class _StdoutGuard:
+    """Standard output while a command runs, noting the error a write to it raised (so
+    that a full device there is told from a file's failure)."""
+
+    failed: OSError | None = None
+
+    def __init__(self, stream: Any):
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError as exc:
+            _StdoutGuard.failed = exc
+            raise
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError as exc:
+            _StdoutGuard.failed = exc
+            raise
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+@contextlib.contextmanager
+def _guarded_stdout() -> Iterator[None]:
+    _StdoutGuard.failed = None
+    real = sys.stdout
+    sys.stdout = _StdoutGuard(real)  # type: ignore[assignment]
+    try:
+        yield
+        sys.stdout.flush()  # a full device shows here at the latest, inside the guard
+    finally:
+        sys.stdout = real
+
+
+def _output_failed(exc: OSError) -> int:
+    """Standard output could not be written (a full device, a lost terminal): one line on
+    standard error, exit 1, and no second failure at Python's own final flush."""
+    import os
+
+    print(f"stance: error: writing the output failed ({exc.strerror}); what the command "
+          "wrote to files stands", file=sys.stderr)  # fmt: skip
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    return 1
+
+
 def _signalled(signum: int) -> int:
     if signum == signal.SIGINT:
         print("stance: interrupted", file=sys.stderr)
@@ -177,7 +228,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     try:
-        with _signals_unwind():
+        with _signals_unwind(), _guarded_stdout():
             rc = int(args.func(args) or 0)
     except StanceError as exc:
         sig = pending_signal()
@@ -193,6 +244,10 @@ def _run(args: argparse.Namespace) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # Python's final flush must not fail again
         return 0
+    except OSError as exc:
+        if exc is _StdoutGuard.failed:  # standard output on a full device (`> /dev/full`)
+            return _output_failed(exc)
+        raise  # a file's error is its writer's to word (OutputWriteError); else a bug
     except Exception:
         sig = pending_signal()
         if sig is None:
