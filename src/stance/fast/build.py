@@ -10,6 +10,7 @@ build`` runs it; a second run with nothing changed does nothing.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import platform
@@ -99,7 +100,37 @@ def _cpu_flags() -> str:
 
 
 def flags() -> tuple[str, ...]:
-    return CXX_FLAGS + (("-march=native",) if native() else ()) + DEFINES
+    return CXX_FLAGS + (("-march=native",) if native() else ()) + DEFINES + _lto(None)
+
+
+def _lto(jobs: int | None) -> tuple[str, ...]:
+    """GCC's link-time optimisation, its code generation in ``jobs`` parallel partitions:
+    the one translation unit builds in 3.3 min instead of 4.3 on 2 cores (AMD EPYC). In the
+    tag as plain ``-flto`` (the job count changes no code); none for another compiler."""
+    if not _is_gcc():
+        return ()
+    return ("-flto" if jobs is None else f"-flto={jobs}", "-flto-partition=balanced")
+
+
+def _is_gcc() -> bool:
+    cxx = compiler()
+    return cxx is not None and _gcc(cxx)
+
+
+@functools.cache
+def _gcc(cxx: str) -> bool:
+    """``cxx --version`` names GCC (asked once per compiler and process)."""
+    try:
+        out = subprocess.run([cxx, "--version"], capture_output=True, text=True, timeout=30)
+    except (OSError, subprocess.TimeoutExpired):
+        return False
+    first = out.stdout.splitlines()[0] if out.stdout else ""
+    return "clang" not in first.lower() and ("g++" in first or "GCC" in first)
+
+
+def _jobs() -> int:
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    return max(1, min(cpus or 1, 8))
 
 
 def tag() -> str:
@@ -146,7 +177,8 @@ def command(out: Path) -> list[str]:
             f"proxsuite's headers not found under {inc}; valid: pip install proxsuite "
             "(its wheel ships them, for the compiled QP law)"
         )
-    return [cxx, *flags(), f"-I{inc}", f"-I{inc / 'eigen3'}", str(SOURCE), "-o", str(out)]
+    base = [f for f in flags() if not f.startswith("-flto")] + list(_lto(_jobs()))
+    return [cxx, *base, f"-I{inc}", f"-I{inc / 'eigen3'}", str(SOURCE), "-o", str(out)]
 
 
 def build(force: bool = False, verbose: bool = False) -> BuildResult:
