@@ -47,13 +47,20 @@ def check_output_file(
                 f"{flag} {path}: is {_kind_of_node(mode)}; give a regular file name "
                 "(a new one, or one stance wrote)"
             )
-        if not overwrite and not (recognise is not None and _safe_recognise(recognise, target)):
-            raise OutputError(
-                f"{flag} {path}: exists and was not written by stance; add --overwrite to "
-                "replace it, or choose another name"
-            )
+        check_replace(target, f"{flag} {path}", overwrite, recognise)
     _check_parent(target, flag, str(path), create=False)
     return target
+
+
+def check_replace(existing: Path, shown: str, overwrite: bool, recognise: Recognise | None) -> None:
+    """The rule for an existing regular file: replaced only when ``recognise`` says stance
+    wrote it, or with ``--overwrite``; else OutputError naming ``shown`` (flag and path)."""
+    if overwrite or (recognise is not None and _safe_recognise(recognise, existing)):
+        return
+    raise OutputError(
+        f"{shown}: exists and was not written by stance; add --overwrite to replace it, or "
+        "choose another name"
+    )
 
 
 def _safe_recognise(recognise: Recognise, p: Path) -> bool:

@@ -17,19 +17,19 @@ import math
 import os
 import stat
 import tempfile
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 
 from stance.errors import OptionError
 from stance.hardware import protocol as p
 from stance.hardware.budget import MIN_RATE, max_rate
 from stance.hardware.servo_map import ServoMap
+from stance.output_files import Recognise, check_replace
 
 RAMP_SPEED_CAP = 0.5  # [rad/s] without --force
 MIN_RAMP_SPEED = 0.05  # [rad/s]
 MAX_SPEED_SCALE = 100.0  # play at most 100 x faster than the file (the speed check decides)
 MAX_REPLY_TIMEOUT_MS = 1000.0  # [ms]
-Recognise = Callable[[Path], bool]  # True: stance wrote that file (it may be replaced)
 MAX_LATE_MS = 10_000.0  # [ms]
 
 
@@ -126,11 +126,7 @@ def check_output_file(
                     f"{flag} {out}: is this command's input {src}; an input is never "
                     "replaced (choose another name)"
                 )
-        if not overwrite and not (recognise is not None and _recognised(recognise, out)):
-            raise OptionError(
-                f"{flag} {out}: exists and was not written by stance; add --overwrite to "
-                "replace it, or choose another name"
-            )
+        check_replace(out, f"{flag} {out}", overwrite, recognise)  # stance.outputs' rule
     folder = out.parent
     if not folder.is_dir():
         raise OptionError(f"{flag} {out}: folder {folder} does not exist (create it first)")
@@ -149,11 +145,4 @@ def _same_file(a: Path, b: Path) -> bool:
     try:
         return os.path.samefile(a, b)
     except OSError:
-        return False
-
-
-def _recognised(recognise: Recognise, p: Path) -> bool:
-    try:
-        return bool(recognise(p))
-    except (OSError, ValueError):
         return False
