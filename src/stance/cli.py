@@ -196,13 +196,17 @@ def _guarded_stdout() -> Iterator[None]:
 def _output_failed(exc: OSError) -> int:
     """Standard output could not be written (a full device, a lost terminal): one line on
     standard error, exit 1, and no second failure at Python's own final flush."""
-    import os
-
     print(f"stance: error: writing the output failed ({exc.strerror}); what the command "
           "wrote to files stands", file=sys.stderr)  # fmt: skip
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, sys.stdout.fileno())
+    _stdout_to_devnull()
     return 1
+
+
+def _stdout_to_devnull() -> None:
+    """Python's final flush of a standard output that failed must not fail again."""
+    import os
+
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
 
 
 def _signalled(signum: int) -> int:
@@ -239,10 +243,7 @@ def _run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt as exc:  # Terminated too
         return _signalled(exc.signum if isinstance(exc, Terminated) else signal.SIGINT)
     except BrokenPipeError:  # e.g. `stance robot scan | head`: the reader left, not an error
-        import os
-
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())  # Python's final flush must not fail again
+        _stdout_to_devnull()
         return 0
     except OSError as exc:
         if exc is _StdoutGuard.failed:  # standard output on a full device (`> /dev/full`)
