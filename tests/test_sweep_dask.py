@@ -163,6 +163,35 @@ def test_a_run_that_kills_its_worker_each_time_is_a_lost_row(cluster, tmp_path, 
     assert again["status"].tolist() == ["ok"] * 4
 
 
+def _slow_crash_on_run_1(job, batch):
+    time.sleep(0.5)  # long enough that the worker's other thread is mid-run at the crash
+    return _crash_on_run_1(job, batch)
+
+
+def test_a_run_beside_a_crashing_run_is_not_lost(tmp_path, compiled_library):
+    """One worker with two threads: run 0 runs beside run 1 when run 1 kills the worker,
+    each time (Dask counts a death against every task the worker holds, so both get
+    ``KilledWorker``), yet only run 1 is lost: run 0 went again alone."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from stance.sweep.execute import ALLOWED_FAILURES
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+        cluster = LocalCluster(
+            n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None
+        )
+    two = DaskExecutor(Client(cluster), cluster, fn=_slow_crash_on_run_1)
+    try:
+        d = _definition(4)
+        runs = prepare(d)
+        folder = SweepFolder.create(tmp_path / "sw", d.as_json(), len(runs))
+        df = run_sweep(d, runs, two, folder, batch=1)
+    finally:
+        two.close()
+    assert df["status"].tolist() == ["ok", "lost", "ok", "ok"], df["error"].tolist()
+
+
 def test_scheduler_and_worker_as_their_own_processes(tmp_path, capsys, compiled_library):
     """The README's multi-machine recipe on localhost: `dask scheduler`, `dask worker`,
     then `stance sweep --scheduler ADDRESS`."""

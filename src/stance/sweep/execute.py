@@ -9,9 +9,12 @@ also makes one Parquet part (:mod:`stance.sweep.store`).
 
 A worker that dies (killed, out of memory, a crash in compiled code) takes its task with
 it; Dask runs the task again elsewhere, and after ``allowed-failures`` such deaths
-(1 on a cluster we start) gives up with ``KilledWorker``. Then the task's runs go again one
-by one, and a run whose own task still kills its worker becomes a ``lost`` row: every run
-gets its row, whatever happens to the workers.
+(1 on a cluster we start) gives up with ``KilledWorker``. A death also counts against every
+task queued on that worker, so ``KilledWorker`` does not say which run did it: the task's
+runs go again one by one, and a single run that still gets ``KilledWorker`` waits until
+nothing else of the sweep is in flight and runs alone. Only a run that kills its worker
+when it is the one task on the cluster becomes a ``lost`` row: every run gets its row,
+whatever happens to the workers, and no run is lost for its neighbour's crash.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from __future__ import annotations
 import logging
 import math
 import uuid
+from collections import deque
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
 
@@ -169,34 +173,46 @@ class DaskExecutor:
         except ImportError:  # pragma: no cover - older distributed
             from distributed import KilledWorker
 
-        token = uuid.uuid4().hex[:8]
+        prefix = f"stance-sweep-{uuid.uuid4().hex[:8]}-"
         owner: dict[str, tuple[Any, Batch]] = {}
+        alone: set[str] = set()  # keys of tasks that ran with nothing else of ours in flight
+        suspects: deque[tuple[Batch, str]] = deque()  # single runs waiting to run alone
         done = as_completed()
 
-        def submit(b: Batch, tag: str) -> None:
-            f = self.client.submit(self.fn, job, b, pure=False, key=f"stance-sweep-{token}-{tag}")
+        def submit(b: Batch, tag: str) -> str:
+            f = self.client.submit(self.fn, job, b, pure=False, key=prefix + tag)
             owner[f.key] = (f, b)
             done.add(f)
+            return str(f.key)
 
         for b in batches:
             submit(b, str(b.index))
         try:
             for f in done:
                 _, b = owner.pop(f.key)
+                rows: list[dict] | None
                 try:
                     rows = f.result()
                 except KilledWorker as exc:
                     if len(b.runs) > 1:  # find the run that kills its worker: one by one
                         for i, run in enumerate(b.runs):
                             submit(Batch(b.index, (run,)), f"{b.index}-{i}")
-                        continue
-                    why = f"KilledWorker: its worker died each time it ran it ({exc})"
-                    rows = [failed_row(job, i, v, "lost", why) for i, v in b.runs]
+                        rows = None
+                    elif f.key not in alone:  # maybe a neighbour's crash: again, alone
+                        suspects.append((b, f"{str(f.key).removeprefix(prefix)}-alone"))
+                        rows = None
+                    else:
+                        why = f"KilledWorker: its worker died each time it ran it ({exc})"
+                        rows = [failed_row(job, i, v, "lost", why) for i, v in b.runs]
                 except Exception as exc:  # the task itself failed on the worker (an import)
                     why = f"{type(exc).__name__}: {exc}"
                     rows = [failed_row(job, i, v, "error", why) for i, v in b.runs]
                 f.release()
-                yield b, rows
+                if not owner and suspects:
+                    suspect, tag = suspects.popleft()
+                    alone.add(submit(suspect, tag))
+                if rows is not None:
+                    yield b, rows
         finally:  # interrupted: what is still queued or running is dropped
             if owner:
                 self.client.cancel([f for f, _ in owner.values()])
