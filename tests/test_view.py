@@ -317,7 +317,7 @@ def test_a_log_without_states_is_one_line_naming_it(tmp_path: Path, capsys) -> N
     log.save(run / "log.npz")
     assert main(["view", str(run), "--html", str(tmp_path / "p.html")]) == 2
     err = capsys.readouterr().err.strip().splitlines()[-1]
-    assert f"{run / 'log.npz'}: run log: missing array 'q'" in err
+    assert f"{run / 'log.npz'}: no array 'q'" in err
     assert not (tmp_path / "p.html").exists()
 
 

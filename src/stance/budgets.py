@@ -8,7 +8,8 @@ a user may need more:
 * ``simulate``: ``duration / dt`` integration steps <= :data:`MAX_STEPS` (``--max-steps``);
   the log holds about 1.6 kB a step for the Bioloid, so the default cap is ~320 MB of log
   (200 s at dt = 1 ms);
-* ``check``: ``t_f / 5 ms`` trajectory samples <= :data:`MAX_STEPS` too (``--max-steps``);
+* ``check``: ``t_f / 5 ms`` trajectory samples (another motion than the weight shift: its
+  ``duration / 5 ms``) <= :data:`MAX_STEPS` too (``--max-steps``);
 * ``sweep``: grid points ``COUNT_dx x COUNT_dy`` <= :data:`MAX_RUNS` (``--max-runs``),
   each point's simulation within ``--max-steps``.
 """
@@ -16,6 +17,8 @@ a user may need more:
 from __future__ import annotations
 
 import math
+import os
+import resource
 
 from stance.errors import BudgetError
 from stance.runlog import array_shapes
@@ -33,12 +36,33 @@ def log_bytes_per_step(s: Scenario) -> int:
     return 8 * sum(math.prod(shape) for shape in shapes.values())
 
 
-def _human(nbytes: float) -> str:
+def human_bytes(nbytes: float) -> str:
     for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
         if nbytes < 1000:
             return f"{nbytes:.3g} {unit}"
         nbytes /= 1000
     return f"{nbytes:.3g} EB"
+
+
+def available_bytes() -> int:
+    """Memory this machine has free for new allocations [bytes]: ``MemAvailable`` of
+    ``/proc/meminfo`` (Linux), else the physical memory, else 8 GiB; never more than the
+    address-space limit (``ulimit -v``)."""
+    room = None
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    room = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    if room is None:
+        try:
+            room = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+        except (OSError, ValueError, AttributeError):
+            room = 8 * 2**30
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    return min(room, soft) if soft != resource.RLIM_INFINITY else room
 
 
 def simulation_steps(s: Scenario) -> float:
@@ -52,20 +76,28 @@ def check_simulation(s: Scenario, max_steps: int = MAX_STEPS) -> int:
     if not n <= max_steps:
         raise BudgetError(
             f"{s.source}: duration {s.duration:g} s / dt {s.dt:g} s = {n:.4g} steps (about "
-            f"{_human(n * log_bytes_per_step(s))} of log), over the cap of {max_steps:,} "
+            f"{human_bytes(n * log_bytes_per_step(s))} of log), over the cap of {max_steps:,} "
             "steps (--max-steps); valid: a larger --dt, a shorter --duration, or "
             "--max-steps N to allow more"
         )
     return int(round(n))
 
 
+def checked_span(s: Scenario) -> float:
+    """[s] how long ``stance check`` samples the motion: a weight shift's t_f (it stands
+    still after it), any other motion's whole duration (a lift, a walk)."""
+    return s.t_f if s.motion == "weight-shift" else s.duration
+
+
 def check_samples(s: Scenario, step: float, max_steps: int = MAX_STEPS) -> int:
     """The number of trajectory samples ``stance check`` takes, or BudgetError past the cap."""
-    n = s.t_f / step + 1
+    span = checked_span(s)
+    n = span / step + 1
     if not n <= max_steps:
+        what, flag = ("t_f", "--tf") if s.motion == "weight-shift" else ("duration", "--duration")
         raise BudgetError(
-            f"{s.source}: t_f {s.t_f:g} s sampled every {step:g} s = {n:.4g} samples, over "
-            f"the cap of {max_steps:,} (--max-steps); valid: a shorter --tf, or "
+            f"{s.source}: {what} {span:g} s sampled every {step:g} s = {n:.4g} samples, over "
+            f"the cap of {max_steps:,} (--max-steps); valid: a shorter {flag}, or "
             "--max-steps N to allow more"
         )
     return int(n)

@@ -13,19 +13,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stance.errors import StanceError
 from stance.outputs import atomic_folder, check_output_folder
-from stance.runlog import RunLog
+from stance.report.run_folder import Run, load_run
 
-SUMMARY = "summary.json"
-LOG = "log.npz"
 BASE_KEYS = (
     "scenario",
     "law",
@@ -41,47 +36,6 @@ BASE_KEYS = (
 )
 DEFAULT_ENGINE = "stance"  # what stance.sim writes; MuJoCo runs say "mujoco"
 MM = 1e3  # [mm/m]
-
-
-@dataclass(frozen=True)
-class Run:
-    """One run directory: its summary and its log."""
-
-    path: Path
-    summary: dict[str, Any]
-    log: RunLog
-
-
-# ----------------------------------------------------------------------------- loading
-
-
-def load_run(run_dir: str | Path) -> Run:
-    """Read ``run_dir/summary.json`` and ``run_dir/log.npz``; a one-line error names the fault."""
-    d = Path(run_dir)
-    if not d.is_dir():
-        raise StanceError(f"{d}: no such run directory (give folders written by stance simulate)")
-    return Run(d, _load_summary(d / SUMMARY), _load_log(d / LOG))
-
-
-def _load_summary(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise StanceError(f"{path}: missing (a run directory holds {SUMMARY} and {LOG})")
-    try:
-        summary = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise StanceError(f"{path}: not valid JSON: {exc}") from None
-    if not isinstance(summary, dict):
-        raise StanceError(f"{path}: must be a JSON object, got {type(summary).__name__}")
-    return summary
-
-
-def _load_log(path: Path) -> RunLog:
-    if not path.is_file():
-        raise StanceError(f"{path}: missing (a run directory holds {SUMMARY} and {LOG})")
-    try:
-        return RunLog.load(path)
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        raise StanceError(f"{path}: not a readable run log (.npz): {exc}") from None
 
 
 # ----------------------------------------------------------------------------- table

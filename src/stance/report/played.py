@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from stance.errors import StanceError
-from stance.runlog import RunLog
+from stance.report.run_folder import load_log
 
 MAX_LAG = 0.2  # [s]
 
@@ -108,10 +108,7 @@ def robot_lag(t: np.ndarray, goal: np.ndarray, present: np.ndarray) -> float:
 def compare_played(run_dir: str | Path, play_path: str | Path) -> dict[str, Any]:
     """The comparison as a JSON-able dict (see the module docstring)."""
     d = Path(run_dir)
-    try:
-        log = RunLog.load(d / "log.npz")
-    except (OSError, ValueError, KeyError) as exc:
-        raise StanceError(f"{d / 'log.npz'}: not a readable run log ({exc})") from None
+    log = load_log(d / "log.npz")
     play = load_play(play_path)
     s = play["summary"]
     scale = float(s.get("speed_scale", 1.0))

@@ -1,7 +1,7 @@
 """Run folders -> the viewer's scene: each run's robot, visual geometry and frames.
 
 A run folder is what ``stance simulate`` writes (``summary.json`` and ``log.npz``, read by
-:func:`stance.report.compare.load_run`). Its robot is the robot file named in the log
+:func:`stance.report.run_folder.load_run`, which checks them). Its robot is the robot file named in the log
 (``meta["robot_file"]``), or ``--robot FILE`` for a run whose file moved or an old log that
 does not name it; the model must fit the log (same coordinates, same joint names), or the
 run is refused with one line saying so. Runs of one robot file share one model.
@@ -16,7 +16,7 @@ import pinocchio as pin
 
 from stance.errors import StanceError
 from stance.model.build import RobotModel
-from stance.report.compare import load_run
+from stance.report.run_folder import load_run
 from stance.view.frames import DEFAULT_RATE, MAX_FRAMES, PAGE_FRAMES, run_frames
 from stance.view.scene import RUN_COLORS, RunScene
 from stance.view.solids import link_radius, visual_model
