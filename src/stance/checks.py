@@ -1,5 +1,8 @@
 """Feasibility of a scenario before any simulation: ``stance check``.
 
+A weight shift is sampled over its t_f (it stands still after it), another motion (a lift,
+a walk) over its whole duration (:func:`stance.budgets.checked_span`).
+
 The torso reference of eq. (5) fixes each foot's desired pose relative to the torso
 (``x0 - Delta(t)``, see :mod:`stance.control.operational`). For samples along the
 trajectory we solve each leg's inverse kinematics for that pose (Newton steps with a
@@ -21,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from stance.budgets import checked_span
 from stance.kinematics import foot_jacobian, solve_leg_ik
 from stance.legs import leg_extension, leg_geometry
 from stance.model.build import RobotModel
@@ -46,7 +50,8 @@ class CheckReport:
     reach: dict[str, float] = field(default_factory=dict)
     sigma_min: dict[str, list[float]] = field(default_factory=dict)
     ik_residual: dict[str, list[float]] = field(default_factory=dict)
-    move: tuple[float, float] = (0.0, 0.0)  # [m] the torso's dx, dy (``toward`` resolved)
+    move: tuple[float, float] | None = (0.0, 0.0)  # [m] the torso's dx, dy (``toward``
+    # resolved); None: a motion that is no weight shift (its [trajectory] is not read)
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -56,7 +61,7 @@ class CheckReport:
             "max_extension_m": {k: max(v) for k, v in self.extension.items()},
             "min_sigma": {k: min(v) for k, v in self.sigma_min.items()},
             "max_ik_residual": {k: max(v) for k, v in self.ik_residual.items()},
-            "torso_move_m": list(self.move),
+            "torso_move_m": list(self.move) if self.move is not None else None,
         }
 
 
@@ -75,8 +80,9 @@ def check_scenario(
     setup = make_setup(s, robot)  # it checks the initial posture (setup_checks)
     robot, q0 = setup.robot, setup.q0
     ctrl = make_controller(setup, "commanded")
-    times = np.arange(0.0, s.t_f + 1e-12, step)
-    report = CheckReport(True, times=times.tolist(), move=(setup.scenario.dx, setup.scenario.dy))
+    times = np.arange(0.0, checked_span(s) + 1e-12, step)
+    move = (setup.scenario.dx, setup.scenario.dy) if s.motion == "weight-shift" else None
+    report = CheckReport(True, times=times.tolist(), move=move)
     first: dict[tuple[str, str], Finding] = {}
     for foot in robot.feet:
         geom = leg_geometry(robot, foot)
@@ -198,10 +204,7 @@ def _check(args: argparse.Namespace) -> int:
         extra = {"way_out": way.as_dict()} if way is not None else {}
         print(json.dumps({"scenario": s.name, **rep.as_dict(), **extra}, indent=2))
     else:
-        print(
-            f"scenario {s.name!r} on {robot.name!r}: torso by ({rep.move[0]:.4g}, "
-            f"{rep.move[1]:.4g}, {s.dz}) m in {s.t_f} s"
-        )
+        print(f"scenario {s.name!r} on {robot.name!r}: {_what(s, rep)}")
         for foot in rep.reach:
             print(
                 f"  {foot:>6} leg: max hip-ankle {max(rep.extension[foot]):.4f} m of reach "
@@ -221,6 +224,18 @@ def _check(args: argparse.Namespace) -> int:
                 f"(dx, dy) = ({way.dx:.4f}, {way.dy:.4f}) m (--dx {way.dx:.4f} --dy {way.dy:.4f})"
             )
     return 0 if rep.feasible else 1
+
+
+def _what(s: Scenario, rep: CheckReport) -> str:
+    """What was checked: the motion, over the time sampled."""
+    span = f"{checked_span(s):g} s"
+    if rep.move is not None:
+        return f"torso by ({rep.move[0]:.4g}, {rep.move[1]:.4g}, {s.dz}) m in {span}"
+    if s.motion == "lift-foot":
+        return f"the {s.lift_foot} foot lifted {s.lift_height:g} m, the motion over {span}"
+    if s.motion == "walk":
+        return f"a walk of {s.walk_steps} steps, over {span}"
+    return f"the {s.motion} motion over {span}"
 
 
 def register(sub: argparse._SubParsersAction) -> None:

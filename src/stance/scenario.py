@@ -35,6 +35,7 @@ import numpy as np
 
 from stance.errors import ScenarioError
 from stance.model.fields import NAME_PATTERN, NAME_RULE, is_number
+from stance.motions import check_tables
 from stance.scenario_keys import (  # noqa: F401 (re-exported: what callers import from here)
     ACTUATIONS,
     CHOICES,
@@ -198,7 +199,9 @@ def load_scenario(path: str | Path | None = None) -> Scenario:
         rp = Path(kw["robot"])
         kw["robot"] = str(rp if rp.is_absolute() else (p.parent / rp))
         kw["initial_robot"] = kw["robot"]
-    return validate(Scenario(**kw))
+    s = validate(Scenario(**kw))
+    check_tables(s.motion, [t for t, content in data.items() if content], str(p))
+    return s
 
 
 def _key_of(field_name: str) -> str:
@@ -328,12 +331,24 @@ def _validate_q0(s: Scenario, fail: Any) -> None:
 
 def _validate_lift(s: Scenario, fail: Any) -> None:
     """The [lift] table (read by the lift-foot motion; its times must fit the duration) and
-    the [push] impulse."""
+    the [push] table (a push must end within the run)."""
     if not isinstance(s.lift_foot, str) or not NAME_PATTERN.fullmatch(s.lift_foot):
         fail("lift_foot", f"got {_short(s.lift_foot)}; valid: the name of a foot of the robot")
     pi = s.push_impulse
     if not (_numbers(pi, 3) and all(abs(x) <= 100.0 for x in pi)):
         fail("push_impulse", f"got {_short(pi)}; valid: [x, y, z] [N s], each within 100")
+    end = s.push_time + s.push_duration
+    if any(pi) and end > s.duration + 1e-9:  # a push the run never (wholly) applies
+        fail(
+            "push_time",
+            f"got {s.push_time!r}: the push (push.duration {s.push_duration:g} s) would end at "
+            f"{end:g} s, after the run ({s.duration:g} s); valid: "
+            + (
+                f"push.time in [0, {s.duration - s.push_duration:g}] s"
+                if s.push_duration <= s.duration
+                else f"a push.duration within the run's {s.duration:g} s"
+            ),
+        )
     st = s.lift_step
     if not _numbers(st, 2) or max(abs(x) for x in st) > 0.5:
         shown = list(st) if isinstance(st, tuple) else st

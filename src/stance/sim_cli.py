@@ -15,6 +15,7 @@ from stance.argtypes import finite_float, positive_int
 from stance.budgets import MAX_STEPS, check_simulation
 from stance.errors import ScenarioError
 from stance.model.build import RobotModel
+from stance.motions import SCENARIO_FLAGS, check_flags
 from stance.outputs import atomic_folder, check_output_folder
 from stance.scenario import ACTUATIONS, ENGINES, LAWS, Scenario, load_scenario
 
@@ -109,6 +110,8 @@ def add_step_argument(p: argparse.ArgumentParser) -> None:
 
 def scenario_from_args(args: argparse.Namespace) -> Scenario:
     s = load_scenario(args.scenario)
+    given = {flag: getattr(args, flag[2:], None) for flag in SCENARIO_FLAGS}
+    check_flags(s.motion, given, s.name, SCENARIO_FLAGS)  # a flag the motion never reads
     if args.toward is not None and (args.dx is not None or args.dy is not None):
         raise ScenarioError("--toward: replaces --dx and --dy; valid: give --toward or them")
     over = dict(

@@ -65,6 +65,16 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
             f"{s.source}: scenario.motion is {s.motion!r}; valid: a walk scenario "
             '(motion = "walk", e.g. the shipped "walk"), or use stance simulate'
         )
+    if not any(s.push_impulse) and args.push is None:  # a push's time without a push
+        for flag, value in (
+            ("--push-time", args.push_time),
+            ("--push-duration", args.push_duration),
+        ):
+            if value is not None:
+                raise ScenarioError(
+                    f"{flag} {value:g}: there is no push to time (the scenario's push.impulse "
+                    "is zero); valid: with --push X,Y,Z (an impulse [N s])"
+                )
     over: dict[str, Any] = {
         "walk_steps": args.steps,
         "walk_stride": args.stride,
@@ -79,15 +89,14 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
         "actuation": args.actuation,
         "robot": args.robot,
         "control_dt": args.control_dt,
-        "push_impulse": args.push,
-        "push_time": args.push_time,
-        "push_duration": args.push_duration,
     }
+    push = {"push_impulse": args.push, "push_time": args.push_time}
+    push["push_duration"] = args.push_duration
     try:
-        s = s.with_overrides(**{k: v for k, v in over.items() if v is not None})
-        if args.duration is not None:
-            return s.with_overrides(duration=args.duration)
-        return s.with_overrides(duration=walk_duration(gait_of(s)))
+        s = s.with_overrides(**over)
+        # the push is checked against the run's duration: the walk's, once its steps are known
+        duration = args.duration if args.duration is not None else walk_duration(gait_of(s))
+        return s.with_overrides(duration=duration, **push)
     except ScenarioError as exc:
         msg = str(exc).replace(f"{s.source}: ", f"{s.source} (with command-line overrides): ")
         raise ScenarioError(msg) from None

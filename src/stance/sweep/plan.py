@@ -22,6 +22,7 @@ import numpy as np
 from stance.budgets import MAX_RUNS, MAX_STEPS, check_grid, check_samples, check_simulation
 from stance.errors import BudgetError, ScenarioError, StanceError
 from stance.model.build import RobotModel
+from stance.motions import MOTION_TABLE, check_key
 from stance.perturb import check_perturbation
 from stance.scenario import Scenario
 from stance.sweep.keys import Key, apply, parse_value, resolve_key, typed
@@ -165,6 +166,27 @@ class Definition:
             raise ScenarioError("sweep: nothing to do; valid: simulate, check, or both")
         if self.step not in STEPS:
             raise ScenarioError(f"sweep: step {self.step!r}; valid: {', '.join(STEPS)}")
+        self._check_motions()
+
+    def _check_motions(self) -> None:
+        """An axis on a key that a run's motion does not read (another motion's table), or
+        on a push's time without a push, would vary nothing: refused naming what applies
+        (:mod:`stance.motions`)."""
+        varied = [a for a in self.axes if a.key.canonical == "scenario.motion"]
+        motions = [str(m) for m in varied[0].values] if varied else [self.scenario.motion]
+        flags = [(a.key, a.flag) for a in self.axes]
+        flags += [(r.key, f"--random {r.key.name}") for r in self.randoms]
+        for key, flag in flags:
+            for motion in dict.fromkeys(motions):
+                if key.field is not None and motion in MOTION_TABLE:  # else: refused later
+                    check_key(motion, key.canonical, flag, self.scenario.name)
+        pushed = any(self.scenario.push_impulse) or any(k.field == "push_impulse" for k, _ in flags)
+        for key, flag in flags:
+            if key.field in ("push_time", "push_duration") and not pushed:
+                raise ScenarioError(
+                    f"{flag}: there is no push to time (scenario {self.scenario.name!r} has a "
+                    "zero push.impulse); valid: with a push, e.g. --grid push.impulse.1=0.05"
+                )
 
     @property
     def columns(self) -> list[str]:
