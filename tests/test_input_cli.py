@@ -119,8 +119,10 @@ def test_refusals_allocate_nothing_large():
         ([*SIM, "--dt", "1e-9"], "--max-steps"),
         (["sweep", "--dx", "0:1:100000", "--dy", "0", "--quiet"], "--max-runs"),
         (["check", "--tf", "3600"], "--max-steps"),
+        ([*SIM, "--duration", "1000", "--max-steps", "1000000"], "of memory"),
+        (["walk", "--quiet", "--duration", "1000", "--max-steps", "1000000"], "of memory"),
     ],
-    ids=["simulate-dt-1e-9", "sweep-100k", "check-tf-3600"],
+    ids=["simulate-dt-1e-9", "sweep-100k", "check-tf-3600", "simulate-1000-s", "walk-1000-s"],
 )
 def test_blow_ups_exit_2_under_4_gib(argv, needle, tmp_path):
     """In a child capped at 4 GiB of address space: exit 2, the line, nothing written, and

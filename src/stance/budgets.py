@@ -16,6 +16,7 @@ a user may need more:
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import resource
@@ -27,11 +28,15 @@ from stance.scenario import Scenario
 MAX_STEPS = 200_000  # integration steps (simulate) or trajectory samples (check) per run
 MAX_RUNS = 1_000  # sweep grid points
 MAX_RUNS_CEILING = 100_000  # the most --max-runs may raise it to
+# A run's memory per byte of its log: 1.6 measured (the paper's scenario, 5 s against 25 s of
+# it: 4.1 kB a step against a 2.6 kB log, a 2-core AMD EPYC); 2 leaves room for the figures.
+MEMORY_PER_LOG_BYTE = 2.0
 
 
 def log_bytes_per_step(s: Scenario) -> int:
-    """Bytes of log a step takes (float64 arrays of :func:`stance.runlog.array_shapes`)."""
-    n = max(len(s.q0) - 6, 0)
+    """Bytes of log a step takes (float64 arrays of :func:`stance.runlog.array_shapes`), for
+    the joints of ``s.q0``, or of its robot file where it has none (a walk's scenario)."""
+    n = len(s.q0) - 6 if s.q0 else _joint_count(s.robot)
     shapes = array_shapes(1, nq=n + 7, nv=n + 6, n_joints=n, n_feet=2)
     return 8 * sum(math.prod(shape) for shape in shapes.values())
 
@@ -44,10 +49,22 @@ def human_bytes(nbytes: float) -> str:
     return f"{nbytes:.3g} EB"
 
 
+@functools.lru_cache(maxsize=8)
+def _joint_count(robot: str | None) -> int:
+    """The robot file's joints (0 if it cannot be read: its reader says why, later)."""
+    from stance.errors import StanceError
+    from stance.model.build import RobotModel
+
+    try:
+        return RobotModel.load(robot).n_joints
+    except (StanceError, OSError):
+        return 0
+
+
 def available_bytes() -> int:
     """Memory this machine has free for new allocations [bytes]: ``MemAvailable`` of
-    ``/proc/meminfo`` (Linux), else the physical memory, else 8 GiB; never more than the
-    address-space limit (``ulimit -v``)."""
+    ``/proc/meminfo`` (Linux), else the physical memory, else 8 GiB; never more than what
+    the address-space limit (``ulimit -v``) leaves above the space in use."""
     room = None
     try:
         with open("/proc/meminfo") as fh:
@@ -62,7 +79,14 @@ def available_bytes() -> int:
         except (OSError, ValueError, AttributeError):
             room = 8 * 2**30
     soft, _ = resource.getrlimit(resource.RLIMIT_AS)
-    return min(room, soft) if soft != resource.RLIM_INFINITY else room
+    if soft != resource.RLIM_INFINITY:
+        try:
+            with open("/proc/self/statm") as fh:  # the address space in use [pages]
+                used = int(fh.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, ValueError, IndexError):
+            used = 0
+        room = min(room, max(soft - used, 0))
+    return room
 
 
 def simulation_steps(s: Scenario) -> float:
@@ -79,6 +103,15 @@ def check_simulation(s: Scenario, max_steps: int = MAX_STEPS) -> int:
             f"{human_bytes(n * log_bytes_per_step(s))} of log), over the cap of {max_steps:,} "
             "steps (--max-steps); valid: a larger --dt, a shorter --duration, or "
             "--max-steps N to allow more"
+        )
+    need = MEMORY_PER_LOG_BYTE * n * log_bytes_per_step(s)
+    room = available_bytes()
+    if need > room:
+        raise BudgetError(
+            f"{s.source}: duration {s.duration:g} s / dt {s.dt:g} s = {n:,.0f} steps need "
+            f"about {human_bytes(need)} of memory (the log and its summary), more than the "
+            f"{human_bytes(room)} this machine has free; valid: a larger --dt or a shorter "
+            "--duration"
         )
     return int(round(n))
 
