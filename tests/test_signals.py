@@ -213,3 +213,35 @@ def test_a_signal_another_thread_takes_while_the_folder_is_made_leaves_nothing(
     thread.join(60)
     assert_refused(rc, capsys.readouterr().err, 143, "terminated by SIGTERM")
     assert _siblings(tmp_path) == []
+
+
+@pytest.mark.parametrize("delay", [0.1, 0.2, 0.3])
+def test_ctrl_c_while_the_command_line_is_imported_is_one_line(delay, tmp_path):
+    """Ctrl-C in the first half second (the subcommands' modules are being imported, before
+    the command's own handlers): ``stance: interrupted``, exit 130, nothing written. Late
+    for a fast machine's imports, the signal meets the run itself: the same answer."""
+    out = tmp_path / "run"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "stance.cli", "simulate", "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as a terminal's
+    )
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    assert (p.returncode, err) == (130, "stance: interrupted\n")
+    assert _siblings(tmp_path) == []
+
+
+def test_ctrl_c_while_the_parser_is_built_is_one_line(monkeypatch, capsys):
+    import stance.cli as cli
+
+    def interrupted():
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "build_parser", interrupted)
+    assert cli.main(["simulate"]) == 130
+    assert capsys.readouterr().err == "stance: interrupted\n"

@@ -219,8 +219,11 @@ def _signalled(signum: int) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:  # the subcommands' imports: a second or so in which Ctrl-C is only an interruption
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:
+        return _signalled(signal.SIGINT)
     try:
         return _run(args)
     finally:
