@@ -245,3 +245,46 @@ def test_ctrl_c_while_the_parser_is_built_is_one_line(monkeypatch, capsys):
     monkeypatch.setattr(cli, "build_parser", interrupted)
     assert cli.main(["simulate"]) == 130
     assert capsys.readouterr().err == "stance: interrupted\n"
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_a_signal_while_the_command_line_is_imported_is_one_line(sig, code, tmp_path):
+    p = subprocess.Popen(
+        [sys.executable, "-m", "stance.cli", "simulate", "--out", str(tmp_path / "run")],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    time.sleep(0.2)
+    p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert_refused(p.returncode, err, code, "terminated")
+    assert _siblings(tmp_path) == []
+
+
+def test_sigterm_while_view_builds_its_page_leaves_no_part_of_it(tmp_path):
+    """SIGTERM right after ``building the page``: the command ends with 143 and no page, or
+    (a fast machine's page already written) the whole page; never a part, never a
+    temporary file."""
+    run = tmp_path / "run"
+    assert subprocess.run(
+        [sys.executable, "-m", "stance.cli", "simulate", "--out", str(run), "--no-figures",
+         "--quiet", "--duration", "0.3"], capture_output=True,
+    ).returncode == 0  # fmt: skip
+    page = tmp_path / "page.html"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "stance.cli", "view", str(run), "--html", str(page)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
+    _wait_for_line(p, "building the page")
+    p.send_signal(signal.SIGTERM)
+    p.communicate(timeout=60)
+    assert sorted(_siblings(tmp_path)) in (["run"], ["page.html", "run"])
+    if p.returncode == 143:
+        assert not page.exists()
+    else:
+        assert page.read_text().rstrip().endswith("</html>")

@@ -219,11 +219,12 @@ def _signalled(signum: int) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    try:  # the subcommands' imports: a second or so in which Ctrl-C is only an interruption
-        parser = build_parser()
-        args = parser.parse_args(argv)
-    except KeyboardInterrupt:
-        return _signalled(signal.SIGINT)
+    try:  # the subcommands' imports: a second or so in which a signal is only an interruption
+        with _signals_unwind():
+            parser = build_parser()
+            args = parser.parse_args(argv)
+    except KeyboardInterrupt as exc:  # Terminated too
+        return _signalled(exc.signum if isinstance(exc, Terminated) else signal.SIGINT)
     try:
         return _run(args)
     finally:
