@@ -487,3 +487,29 @@ def test_resume_with_a_truncated_result_runs_its_runs_again(finished, capsys):
     assert "not readable Parquet" in capsys.readouterr().err
     done = read_results(finished)
     assert done["run"].tolist() == [0, 1] and (done["status"] == "ok").all()
+
+
+def test_a_walk_outside_the_robots_limits_or_fallen_says_so_in_its_row(capsys, tmp_path):
+    """Issue 23: a walk's row carries ``within_limits`` (stance.walk.metrics) and the closing
+    lines say which runs left the robot's limits; a walk's fall (a tilt, a drop: no fall
+    event) is the row's ``fell``."""
+    from types import SimpleNamespace
+
+    from stance.sweep.cli import _report
+    from stance.sweep.runner import summary_columns
+
+    walk = {"completed": True, "fell": True, "events": [], "within_limits": False}
+    cols = summary_columns(walk)
+    assert cols["fell"] is True and cols["within_limits"] is False
+    row = {"status": "ok", "error": "", "completed": True, "torso_tracking_rms_m": 0.003,
+           "zmp_min_margin_m": -0.136, "fell": False}  # fmt: skip
+    frame = pd.DataFrame([
+        {**row, "run": 0, "walk.step_time": 0.05, "within_limits": False},
+        {**row, "run": 1, "walk.step_time": 0.5, "within_limits": True, "zmp_min_margin_m": 0.02},
+    ])  # fmt: skip
+    d = SimpleNamespace(columns=["walk.step_time"], check=False, simulate=True)
+    assert _report(frame, d, tmp_path) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("2 runs: 2 completed (1 of them outside the robot's limits), 0 fail")
+    assert "walk.step_time=0.05  completed OUTSIDE LIMITS, rms" in out[1]
+    assert "walk.step_time=0.5  completed, rms" in out[2]

@@ -271,3 +271,45 @@ def test_walk_metrics_count_steps_before_a_fall_and_measure_the_speed(robot):
     A["torso_rpy"][160:, 0] = 1.0  # rolls over at t = 1.6 s: steps 1 and 2 are done
     m = walk_metrics(_Log(A, meta), robot, {"steps": steps}, None, 3.0)
     assert (m["steps_completed"], m["fell"], m["fall_time"]) == (2, True, pytest.approx(1.6))
+
+
+def test_a_walk_far_outside_the_robots_limits_is_not_within_them(robot):
+    """Issue 23: a walk that does not fall but puts the ZMP far outside the support polygon,
+    leaves the floor, or drives a joint far past its actuator's torque or speed is not
+    within the robot's limits (``within_limits`` false), each limit named with its worst
+    value, its time and its tolerance; small excursions (what a walk in MuJoCo shows at its
+    touch-downs) and what comes after a fall are not counted."""
+    from stance.servo import actuator_limits
+    from stance.walk.metrics import LIMIT_RATIO, ZMP_OUTSIDE, limits_exceeded
+
+    steps = [{"foot": "left", "land": [0.05, 0.0, 0.0], "t_lift": 0.5, "t_land": 0.9}]
+    A, meta = _fake_log()
+    m = walk_metrics(_Log(A, meta), robot, {"steps": steps}, None, 3.0)
+    assert m["within_limits"] and m["limits_exceeded"] == []
+    tol = ZMP_OUTSIDE * 0.187  # a twentieth of the Bioloid's leg: 9.4 mm
+    A["zmp_margin"][100:110] = -0.5 * tol  # half the tolerance outside: counted nowhere
+    A["v"][50, 6 + 3] = 0.9 * LIMIT_RATIO * actuator_limits(robot)[1][3]
+    assert limits_exceeded(_Log(A, meta), robot, 3.0) == []
+    A["zmp_margin"][120] = -0.136  # the issue's 136 mm
+    A["v"][130, 6 + 3] = -2.7 * actuator_limits(robot)[1][3]  # 2.7 x the no-load speed
+    A["zmp_margin"][200:203] = np.nan  # 0.03 s without an upward floor force
+    A["tau"] = np.zeros((len(A["t"]), 24))
+    A["tau"][140, 6] = 5.5 * actuator_limits(robot)[0][0]
+    m = walk_metrics(_Log(A, meta), robot, {"steps": steps}, None, 3.0)
+    assert not m["within_limits"]
+    got = {e["limit"]: e for e in m["limits_exceeded"]}
+    assert set(got) == {"zmp", "floor force", "torque", "joint speed"}
+    assert got["zmp"]["worst"] == pytest.approx(0.136) and got["zmp"]["t"] == pytest.approx(1.2)
+    assert "by up to 136.0 mm (from t = 1.200 s; tolerance 9.3 mm)" in got["zmp"]["detail"]
+    assert got["joint speed"]["worst"] == pytest.approx(2.7) and got["joint speed"][
+        "t"
+    ] == pytest.approx(1.3)
+    name = robot.description.joints[3].name
+    assert (
+        f"joint speed up to 2.70 x its limit ({name}: 12.5 of 4.63 rad/s at t = 1.300 s"
+        in (got["joint speed"]["detail"])
+    )
+    assert got["torque"]["worst"] == pytest.approx(5.5) and got["torque"]["t"] == pytest.approx(1.4)
+    assert got["floor force"]["worst"] == pytest.approx(0.03)
+    assert m["zmp_min_margin_m_per_phase"]["double"] == pytest.approx(-0.136)  # NaN left out
+    assert limits_exceeded(_Log(A, meta), robot, 1.15) == []  # a fall at 1.15 s: before all

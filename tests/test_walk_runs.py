@@ -197,3 +197,27 @@ def test_a_walks_end_is_no_outlier_and_its_two_zmps_agree(after):
     assert np.abs(np.diff(log["zmp_margin"][k - 50 :])).max() < 1e-4
     assert m["zmp_inside_support"] and m["contacts_feasible"]
     assert m["zmp_centroidal_max_diff_m"] < 0.5e-3
+
+
+def test_a_walk_far_outside_the_robots_limits_is_not_done(tmp_path, capsys):
+    """Issue 23: two steps of 0.05 s do not fall in our engine but put the ZMP 136 mm outside
+    the support, the torques at 5.5 and the joint speeds at 2.7 times their limits; it said
+    "no fall" and exited 0. Now each limit is a line, the walk's line says it is not a walk
+    this robot can do, ``within_limits`` is false and the exit code 1 (simulate's too)."""
+    from stance.sim_cli import run_done
+
+    out = tmp_path / "fast"
+    argv = ["walk", "--step-time", "0.05", "--steps", "2", "--no-figures", "--quiet"]
+    assert main([*argv, "--out", str(out)]) == 1
+    printed = capsys.readouterr().out
+    m = json.loads((out / "summary.json").read_text())
+    assert m["completed"] and not m["fell"] and not m["within_limits"]
+    assert not run_done(m) and run_done(m | {"within_limits": True})
+    got = {e["limit"]: e for e in m["limits_exceeded"]}
+    assert got["zmp"]["worst"] > 0.1 and got["torque"]["worst"] > 4.0
+    assert got["joint speed"]["worst"] > 2.0
+    for e in got.values():
+        assert f"  outside the robot's limits: {e['detail']}\n" in printed
+    assert "the ZMP leaves the support polygon by up to 1" in got["zmp"]["detail"]
+    assert "walk: 2 of 2 steps, no fall, but NOT a walk this robot can do" in printed
+    assert "no fall\n" not in printed

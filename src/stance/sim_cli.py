@@ -230,8 +230,18 @@ def print_summary(summary: dict[str, Any], out: Path | None = None) -> None:
             print(f"    t = {e['t']:.3f} s  {e['kind']:<16} {e['detail']}")
     if summary.get("failure"):
         print(f"  stopped: {summary['failure']}")
+    for limit in summary.get("limits_exceeded") or []:  # a walk's (stance.walk.metrics)
+        print(f"  outside the robot's limits: {limit['detail']}")
     if out is not None:
         print(f"  results in {out}")
+
+
+def run_done(summary: dict[str, Any]) -> bool:
+    """A run that is done (exit 0): it reached its end, and a walk did not fall nor leave
+    the robot's limits by far (``within_limits``, :mod:`stance.walk.metrics`)."""
+    return bool(
+        summary["completed"] and not summary.get("fell") and summary.get("within_limits", True)
+    )
 
 
 def default_run_name(s: Scenario) -> str:
@@ -287,7 +297,7 @@ def _simulate(args: argparse.Namespace) -> int:
     write_run(run, out, robot, figures=not args.no_figures, overwrite=args.overwrite)
     print_summary(run.summary, out)
     print(f"  see it in 3-D: stance view {shlex.quote(str(out))}")
-    return 0 if run.summary["completed"] else 1
+    return 0 if run_done(run.summary) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -125,6 +125,8 @@ def print_walk(summary: dict[str, Any]) -> None:
         print(f", fell at t = {summary['fall_time']:.3f} s ({summary['fall_reason']})")
     elif not summary.get("completed"):
         print(f", the run stopped at t = {summary['t_end']:.3f} s (above)")
+    elif not summary.get("within_limits", True):
+        print(", no fall, but NOT a walk this robot can do: outside its limits (above)")
     else:
         print(", no fall")
     print(
@@ -148,7 +150,7 @@ def print_walk(summary: dict[str, Any]) -> None:
 
 def _walk(args: argparse.Namespace) -> int:
     from stance.sim import simulate
-    from stance.sim_cli import print_summary
+    from stance.sim_cli import print_summary, run_done
 
     s = scenario_of(args)
     if s.law not in WALK_LAWS:
@@ -173,7 +175,7 @@ def _walk(args: argparse.Namespace) -> int:
     print_summary(run.summary, out)
     print_walk(run.summary)
     print(f"  see it in 3-D: stance view {shlex.quote(str(out))}")
-    return 0 if run.summary["completed"] and not run.summary.get("fell") else 1
+    return 0 if run_done(run.summary) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -184,7 +186,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "simulate it under the QP law and write summary.json, log.npz, joint_trajectory.csv "
         "and figures into --out. Lengths and times are for the scenario's walk.leg_length "
         "(the shipped walk: the Bioloid's 0.187 m leg): a robot with another leg walks them "
-        "scaled by Froude similarity (stance.walk.scale); --leg-length 0 takes them as given.",
+        "scaled by Froude similarity (stance.walk.scale); --leg-length 0 takes them as given. "
+        "Exit 1 when the walk falls, stops, or leaves the robot's limits by far (the ZMP "
+        "outside the support, torques or joint speeds over 1.5 x their limits: "
+        "stance.walk.metrics).",
     )
     p.add_argument(
         "scenario", nargs="?", default=None, help="walk scenario (TOML or a shipped name)"

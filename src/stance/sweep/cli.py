@@ -132,7 +132,9 @@ def _report(frame: Any, d: Any, out: Path) -> int:
         done = (
             int(frame["completed"].fillna(False).astype(bool).sum()) if "completed" in frame else 0
         )
-        print(f"{n} runs: {done} completed, {len(bad)} failed to run; results in {out}")
+        outside = sum(_outside(v) for v in frame.get("within_limits", []))
+        beyond = f" ({outside} of them outside the robot's limits)" if outside else ""
+        print(f"{n} runs: {done} completed{beyond}, {len(bad)} failed to run; results in {out}")
     if n <= 40:
         for _, r in frame.iterrows():
             line = f"  {describe(d.columns, tuple(r[c] for c in d.columns))}"
@@ -144,7 +146,8 @@ def _report(frame: Any, d: Any, out: Path) -> int:
                 line += f"  {'ok ' if r['feasible'] else 'NO '}{when}{r['first_failure']}"
             if d.simulate:
                 line += (
-                    f"  {'completed' if r['completed'] else 'stopped'}, rms "
+                    f"  {'completed' if r['completed'] else 'stopped'}"
+                    f"{' OUTSIDE LIMITS' if _outside(r.get('within_limits')) else ''}, rms "
                     f"{r['torso_tracking_rms_m'] * 1e3:7.3f} mm, ZMP margin "
                     f"{r['zmp_min_margin_m'] * 1e3:6.1f} mm"
                 )
@@ -157,6 +160,14 @@ def _report(frame: Any, d: Any, out: Path) -> int:
         )
         return 1
     return 0
+
+
+def _outside(within: Any) -> bool:
+    """A walk's row that left the robot's limits (``within_limits`` false; other rows: None
+    or NaN)."""
+    import numpy as np
+
+    return isinstance(within, bool | np.bool_) and not within
 
 
 def _sweep(args: argparse.Namespace) -> int:

@@ -128,6 +128,7 @@ def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
 
 def summary_columns(summary: dict[str, Any]) -> dict[str, Any]:
     fell = any(e.get("kind") == "fall" for e in summary.get("events", []))
+    fell = fell or bool(summary.get("fell"))  # a walk's fall (stance.walk.metrics) is no event
     return flatten(summary) | {"fell": fell}
 
 

@@ -7,6 +7,14 @@ dropping more than :data:`FALL_DROP` (a third of the leg's hip-to-sole length) b
 start height, or an engine's report of a part other than a sole touching the floor
 (MuJoCo). A step is completed when the run reaches its touch-down with no fall, and then
 through the double support after it (the last step: to the end of the run) with no fall.
+
+A walk the robot cannot do (stated, :func:`limits_exceeded`): before any fall, the ZMP
+farther than :data:`ZMP_OUTSIDE` (a twentieth of the leg's hip-to-sole length) outside the
+support polygon, or no upward floor force (the ZMP undefined) for more than
+:data:`ZMP_UNDEFINED` in all, or a joint's torque or speed above :data:`LIMIT_RATIO` times
+its actuator's limit (:func:`stance.servo.actuator_limits`; a walk at the servos' speed
+reaches 1.14 of it in MuJoCo). Such a walk is not done even when it does not fall
+(``within_limits`` false; ``stance walk`` exits 1).
 """
 
 from __future__ import annotations
@@ -21,6 +29,9 @@ from stance.servo import actuator_limits
 
 FALL_TILT = np.deg2rad(30.0)  # [rad]
 FALL_DROP = 1.0 / 3.0  # of the leg's hip-to-sole length
+ZMP_OUTSIDE = 0.05  # of the leg's hip-to-sole length (9.4 mm for the Bioloid)
+ZMP_UNDEFINED = 0.01  # [s] in all, rows without an upward floor force
+LIMIT_RATIO = 1.5  # a joint's torque or speed over its actuator's limit by this factor
 
 
 def tilt(rpy: np.ndarray) -> np.ndarray:
@@ -45,6 +56,53 @@ def fall_time(log, robot: RobotModel, failure: str | None) -> tuple[float | None
     if not found:
         return None, None
     return min(found)
+
+
+def limits_exceeded(log, robot: RobotModel, t_ok: float) -> list[dict[str, Any]]:
+    """The robot's limits the walk exceeds by far before ``t_ok`` (see the module
+    docstring): one entry per limit, with its worst value, its tolerance and a line."""
+    t = log["t"]
+    ok = t <= t_ok + 1e-12
+    out: list[dict[str, Any]] = []
+    margin = log["zmp_margin"][ok]
+    tol = ZMP_OUTSIDE * leg_length(robot)
+    outside = np.flatnonzero(margin < -tol)
+    if outside.size:
+        worst = float(-np.nanmin(margin))
+        out.append({
+            "limit": "zmp", "t": float(t[ok][outside[0]]), "worst": worst, "tolerance": tol,
+            "detail": f"the ZMP leaves the support polygon by up to {worst * 1e3:.1f} mm (from "
+            f"t = {t[ok][outside[0]]:.3f} s; tolerance {tol * 1e3:.1f} mm)",
+        })  # fmt: skip
+    undefined = np.flatnonzero(~np.isfinite(margin))
+    lost = undefined.size * float(log.meta.get("dt", t[1] - t[0] if len(t) > 1 else 0.0))
+    if lost > ZMP_UNDEFINED:
+        out.append({
+            "limit": "floor force", "t": float(t[ok][undefined[0]]), "worst": lost,
+            "tolerance": ZMP_UNDEFINED,
+            "detail": f"no upward floor force (the ZMP undefined) for {lost:.3f} s in all (from "
+            f"t = {t[ok][undefined[0]]:.3f} s; tolerance {ZMP_UNDEFINED:g} s)",
+        })  # fmt: skip
+    torque, speed, _ = actuator_limits(robot)
+    limits = np.asarray(log.meta.get("torque_limits", torque), dtype=float)
+    names = list(log.meta.get("joint_names") or [j.name for j in robot.description.joints])
+    rates = [("joint speed", log["v"][ok, 6:], speed, "rad/s")]
+    if "tau" in log.arrays:
+        rates.insert(0, ("torque", log["tau"][ok, 6:], limits, "N m"))
+    for what, values, limit, unit in rates:
+        ratio = np.abs(values) / limit
+        if not ratio.size or not ratio.max() > LIMIT_RATIO:
+            continue
+        row, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        over = np.flatnonzero((ratio > LIMIT_RATIO).any(axis=1))
+        out.append({
+            "limit": what, "t": float(t[ok][over[0]]), "worst": float(ratio[row, j]),
+            "tolerance": LIMIT_RATIO, "joint": names[j],
+            "detail": f"{what} up to {ratio[row, j]:.2f} x its limit ({names[j]}: "
+            f"{abs(values[row, j]):.3g} of {limit[j]:.3g} {unit} at t = {t[ok][row]:.3f} s; "
+            f"tolerance {LIMIT_RATIO:g} x)",
+        })  # fmt: skip
+    return out
 
 
 def _window(t: np.ndarray, a: float, b: float) -> np.ndarray:
@@ -105,11 +163,12 @@ def walk_metrics(
     n_active = log["contact_active"].sum(axis=1)
     margins = {}
     for kind, mask in (("single", n_active == 1), ("double", n_active >= 2)):
-        m = mask & (t <= t_ok)
+        m = mask & (t <= t_ok) & np.isfinite(log["zmp_margin"])  # undefined: limits_exceeded
         margins[kind] = float(log["zmp_margin"][m].min()) if m.any() else None
     vmax = actuator_limits(robot)[1]
     ok_rows = t <= t_ok
     ratio = np.abs(log["v"][ok_rows, 6:]) / vmax
+    exceeded = limits_exceeded(log, robot, float(t_ok))
     clear = [r["swing_clearance_m"] for r in per_step if "swing_clearance_m" in r]
     slip = [r["slip_m"] for r in per_step if "slip_m" in r]
     return {
@@ -129,5 +188,7 @@ def walk_metrics(
             (r["landing_error_m"] for r in per_step if "landing_error_m" in r), default=None
         ),
         "joint_speed_limit_ratio_max": float(ratio.max()) if ratio.size else 0.0,
+        "within_limits": not exceeded,
+        "limits_exceeded": exceeded,
         "steps": per_step,
     }
