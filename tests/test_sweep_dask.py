@@ -244,3 +244,42 @@ def test_no_scheduler_there_is_one_line(capsys):
     assert main(argv) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--scheduler tcp://127.0.0.1:9: cannot connect" in err[0]
+
+
+def _children(pid: int) -> list[int]:
+    """The child processes of ``pid``, started by any of its threads (Linux)."""
+    out = []
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out += [int(c) for c in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="needs Linux's /proc")
+def test_ctrl_c_while_the_local_cluster_starts_is_one_line(tmp_path, compiled_library):
+    """SIGINT once the cluster's first worker process exists (it starts, it has not yet
+    registered): ``stance: interrupted``, exit 130, and nothing else: no traceback of a
+    half-started worker or of distributed's exit-time close, no worker process left,
+    nothing written (the signal waits for the start to end, then the cluster is closed)."""
+    p = subprocess.Popen(
+        [sys.executable, "-m", "stance.cli", "sweep", "--dx", "0:0.01:4", "--workers", "2",
+         "--out", str(tmp_path / "sw")],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not _children(p.pid) and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    workers = _children(p.pid)
+    assert workers, "no worker process was started"
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    lines = [line for line in err.splitlines() if not line.startswith("  ")]  # progress
+    assert (p.returncode, lines) == (130, ["stance: interrupted"]), err
+    assert not (tmp_path / "sw").exists(), err
+    deadline = time.monotonic() + 30  # [s] the killed workers' exit, well under a second
+    while [w for w in workers if Path(f"/proc/{w}").exists()] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [w for w in workers if Path(f"/proc/{w}").exists()]

@@ -22,11 +22,12 @@ from __future__ import annotations
 import logging
 import math
 import uuid
+import warnings
 from collections import deque
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
 
-from stance.errors import ClusterError
+from stance.errors import ClusterError, hold_signals
 from stance.sweep.runner import Batch, Job, probe, run_batch
 
 TASKS_PER_WORKER = 8
@@ -56,6 +57,19 @@ def failed_row(job: Job, index: int, values: tuple[Any, ...], status: str, why: 
             "worker": None,
         }
     )
+
+
+def _forget_clusters(clusters: set[Any]) -> None:
+    """Abandon clusters whose start failed or was cut short (outside the CLI, which holds
+    its signals while a cluster starts): distributed's logs about them are silenced, and
+    they are dropped from its exit-time list (at exit it closes them, and a cluster whose
+    workers never ran fails that close with an AssertionError's traceback)."""
+    from distributed.deploy.spec import SpecCluster
+
+    if clusters:
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    for cluster in clusters:
+        SpecCluster._instances.discard(cluster)
 
 
 class Executor(Protocol):
@@ -103,22 +117,39 @@ class DaskExecutor:
         """A LocalCluster of ``n_workers`` processes, one thread each."""
         import dask
         from distributed import Client, LocalCluster
+        from distributed.deploy.spec import SpecCluster
 
+        before = set(SpecCluster._instances)
+        executor = None
         try:
-            with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
-                cluster = LocalCluster(
-                    n_workers=n_workers,
-                    threads_per_worker=1,
-                    processes=True,
-                    silence_logs=logging.ERROR,
-                    dashboard_address=":8787" if dashboard else None,
-                )
-        except Exception as exc:  # ports, process limits: say so in one line
+            # Ctrl-C or SIGTERM while the workers start would leave them half-started (their
+            # tracebacks, leaked semaphores): under the CLI the signal waits for the start,
+            # a second or two, and the cluster is then closed in order
+            with hold_signals(), warnings.catch_warnings():
+                # 8787 taken (another cluster): Dask serves the dashboard on a free port and
+                # warns in four lines; the sweep prints the dashboard's address anyway
+                warnings.filterwarnings("ignore", message="Port .* is already in use")
+                with dask.config.set({"distributed.scheduler.allowed-failures": ALLOWED_FAILURES}):
+                    cluster = LocalCluster(
+                        n_workers=n_workers,
+                        threads_per_worker=1,
+                        processes=True,
+                        silence_logs=logging.ERROR,
+                        dashboard_address=":8787" if dashboard else None,
+                    )
+                executor = cls(Client(cluster), cluster, fn)
+            return executor
+        except BaseException as exc:
+            if executor is not None:  # started; the signal held meanwhile came after
+                executor.close()
+                raise
+            _forget_clusters(set(SpecCluster._instances) - before)
+            if not isinstance(exc, Exception):
+                raise
             raise ClusterError(
                 f"--workers {n_workers}: the local Dask cluster did not start "
                 f"({type(exc).__name__}: {exc})"
             ) from None
-        return cls(Client(cluster), cluster, fn)
 
     @classmethod
     def connect(cls, address: str, fn: BatchFn = run_batch, timeout: float = 10.0):
