@@ -513,3 +513,29 @@ def test_a_walk_outside_the_robots_limits_or_fallen_says_so_in_its_row(capsys, t
     assert out[0].startswith("2 runs: 2 completed (1 of them outside the robot's limits), 0 fail")
     assert "walk.step_time=0.05  completed OUTSIDE LIMITS, rms" in out[1]
     assert "walk.step_time=0.5  completed, rms" in out[2]
+
+
+@pytest.mark.parametrize("limit", [4096, 16384], ids=["4k", "16k"])
+def test_a_file_size_limit_midway_is_one_line_and_resume_finishes(tmp_path, limit):
+    """``ulimit -f`` (the same OSError as a full disk): writing a part fails; one line, exit
+    1, no temporary file left; ``--resume`` with room finishes the sweep."""
+    import resource
+    import subprocess
+    import sys
+
+    def cap() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    argv = [sys.executable, "-m", "stance.cli", "sweep", "--dx", "0:0.01:3", "--out", "sw"]
+    r = subprocess.run(
+        [*argv, "--simulate"], cwd=tmp_path, capture_output=True, text=True, preexec_fn=cap
+    )
+    last = r.stderr.strip().splitlines()[-1]
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert last.startswith("stance: error: ") and "/sw: writing part-" in last
+    assert "File too large" in last
+    assert "--resume runs the rest" in last
+    assert not [p.name for p in (tmp_path / "sw").iterdir() if p.name.endswith(".tmp")]
+    assert main(["sweep", "--dx", "0:0.01:3", "--simulate", "--out", str(tmp_path / "sw"),
+                 "--resume", "--quiet"]) == 0  # fmt: skip
+    assert read_results(tmp_path / "sw")["status"].tolist() == ["ok"] * 3

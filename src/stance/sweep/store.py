@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from stance import __version__
-from stance.errors import OutputError, ScenarioError, hold_signals
+from stance.errors import OutputError, OutputWriteError, ScenarioError, hold_signals
 from stance.outputs import MARKER, atomic_folder, check_output_folder, lock_folder, read_marker
 
 DEFINITION = "sweep.json"
@@ -175,14 +175,22 @@ class SweepFolder:
 
     def _commit(self, name: str, write) -> None:
         """Write file ``name`` through ``name.tmp``, each listed in the marker first."""
+        tmp = self.path / (name + ".tmp")
         with hold_signals():
-            self.files = sorted(set(self.files) | {name, name + ".tmp"})
-            self._write_marker(complete=False)
-            tmp = self.path / (name + ".tmp")
-            write(tmp)
-            os.replace(tmp, self.path / name)
-            self.files.remove(name + ".tmp")
-            self._write_marker(complete=False)
+            try:
+                self.files = sorted(set(self.files) | {name, name + ".tmp"})
+                self._write_marker(complete=False)
+                write(tmp)
+                os.replace(tmp, self.path / name)
+                self.files.remove(name + ".tmp")
+                self._write_marker(complete=False)
+            except OSError as exc:  # a full disk, ulimit -f, an I/O error
+                tmp.unlink(missing_ok=True)
+                (self.path / MARKER_TMP).unlink(missing_ok=True)
+                raise OutputWriteError(
+                    f"{self.path}: writing {name} failed ({exc.strerror or exc}); the runs "
+                    "finished before are kept: --resume runs the rest once there is room"
+                ) from None
 
     def write_rows(self, rows: list[dict[str, Any]]) -> str:
         """One part with ``rows`` (a finished task's); returns its name."""
