@@ -336,3 +336,39 @@ def test_a_run_removes_temp_folders_left_by_a_killed_run(tmp_path, capsys):
     assert not stale.exists() and not stale_old.exists()
     for kept in (alive, foreign_host, no_marker, other_name):
         assert (kept / "log.npz").read_bytes() == b"half", kept
+
+
+def test_the_robot_commands_small_files_are_written_atomically(tmp_path, monkeypatch):
+    """The poses file, a calibration fragment and a play summary go through
+    ``output_files.replacing``: a failed write (a full disk) is one line naming the flag,
+    the previous file is kept, no temporary file is left; a temporary file a killed
+    writer left is removed by the next."""
+    from stance.hardware.poses import write_poses
+    from stance.hardware.telemetry import write_json
+
+    poses = tmp_path / "poses.toml"
+    write_poses(poses, {"rest": {"r_knee": 0.5}}, "bioloid")
+    before = poses.read_text()
+    summary = tmp_path / "play.json"
+    write_json(summary, {"rows": 1})
+    stale = tmp_path / f".poses.toml.tmp-{_dead_pid()}-abc123"
+    stale.write_text("half")
+
+    def full(self, *args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(Path, "write_text", full)
+    with pytest.raises(OutputWriteError, match=r"--poses .*No space left on device"):
+        write_poses(poses, {"rest": {"r_knee": 0.7}}, "bioloid")
+    with pytest.raises(OutputWriteError, match=r"--log .*No space left on device"):
+        write_json(summary, {"rows": 2})
+    monkeypatch.undo()
+    assert poses.read_text() == before and json.loads(summary.read_text()) == {"rows": 1}
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["play.json", "poses.toml"]
+    assert (poses.stat().st_mode & 0o777) == 0o666 & ~_umask_now()
+
+
+def _umask_now() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -94,11 +94,35 @@ def atomic_file(
     recognise: Recognise | None = None,
 ) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path`` atomically
-    (``os.replace``), with the old file's permissions or those of a plain ``open()``.
+    (``os.replace``), with the old file's permissions or those of a plain ``open()``; the
+    replace rule (:func:`check_output_file`) is checked before and again at the end.
 
     Unlike :func:`atomic_folder`, a file is committed after a signal that the body
     survived (an interrupted play still writes its log of what was sent)."""
     target = check_output_file(path, flag, overwrite=overwrite, recognise=recognise)
+
+    def recheck() -> None:
+        check_output_file(path, flag, overwrite=overwrite, recognise=recognise)
+
+    with replacing(target, flag, shown=path, recheck=recheck) as tmp:
+        yield tmp
+
+
+@contextmanager
+def replacing(
+    path: str | os.PathLike[str],
+    flag: str = "-o",
+    *,
+    shown: str | os.PathLike[str] | None = None,
+    recheck: Callable[[], None] | None = None,
+) -> Iterator[Path]:
+    """:func:`atomic_file` for a path its caller has checked by its own rule (the robot
+    commands': :func:`stance.hardware.options.check_output_file`): a temporary file
+    ``.NAME.tmp-PID-*`` beside it (one a killed process left is removed by the next
+    writer, :func:`stance.outputs.remove_stale`), then ``os.replace``; a failed write
+    (a full disk, ``ulimit -f``) is one line (:class:`OutputWriteError`) and leaves the
+    previous file as it was."""
+    target = Path(path)
     remove_stale(target.parent, target.name)
     tmp: Path | None = None
     try:
@@ -109,7 +133,8 @@ def atomic_file(
             tmp = Path(name)
         os.close(fd)
         yield tmp
-        check_output_file(path, flag, overwrite=overwrite, recognise=recognise)
+        if recheck is not None:
+            recheck()
         try:
             mode = stat.S_IMODE(os.stat(target).st_mode)
         except FileNotFoundError:
@@ -120,7 +145,8 @@ def atomic_file(
         if tmp is not None:
             tmp.unlink(missing_ok=True)
         raise OutputWriteError(
-            f"{flag} {path}: writing failed ({exc.strerror or exc}); nothing was replaced"
+            f"{flag} {shown if shown is not None else path}: writing failed "
+            f"({exc.strerror or exc}); nothing was replaced"
         ) from None
     except BaseException:
         if tmp is not None:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 import tomllib
 from pathlib import Path
 
@@ -31,6 +30,7 @@ import numpy as np
 from stance.errors import PoseFileError
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.trajectory_file import text_position
+from stance.output_files import replacing
 
 MAX_POSE_FILE_BYTES = 1 << 20
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.-]{0,63}")
@@ -104,7 +104,7 @@ def pose_vector(pose: Pose, present: np.ndarray, smap: ServoMap) -> np.ndarray:
 
 
 def write_poses(path: str | Path, poses: dict[str, Pose], robot: str) -> None:
-    """Write ``poses`` (atomically: a temporary file beside, then replace)."""
+    """Write ``poses`` (atomically: :func:`stance.output_files.replacing`)."""
     out = Path(path)
     lines = ["# stance robot teach: joint angles [rad] by pose name", "[robot]"]
     lines.append(f'name = "{robot}"')
@@ -112,8 +112,5 @@ def write_poses(path: str | Path, poses: dict[str, Pose], robot: str) -> None:
         lines += ["", f"[poses.{name}]"] + [
             f"{j} = {round(q, 6) + 0.0:.6f}" for j, q in pose.items()
         ]
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
-    with os.fdopen(fd, "w") as fh:
-        fh.write("\n".join(lines) + "\n")
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out)
+    with replacing(out, "--poses") as tmp:
+        tmp.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -32,9 +32,7 @@ joint beside the robot file's, for the owner to paste in.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +47,7 @@ from stance.hardware.options import check_output_file
 from stance.hardware.poses import NAME, Pose, load_poses, write_poses
 from stance.hardware.servo_map import ServoMap
 from stance.model.description import RobotDescription
+from stance.output_files import replacing
 
 HOLD_SPEED = 0.3  # [rad/s] Moving Speed while holding a taught pose (a stale read moves slowly)
 MIN_CALIBRATION_MOVE = 0.17  # [rad] (10 deg) a sign test moves at least this much
@@ -201,11 +200,8 @@ def calibrate_command(args: argparse.Namespace) -> int:
             c = smap.channels[names.index(j)]
             found[j] = (zero[c.id], _sign(bus, smap, desc, c.joint, c.id, zero[c.id]))
     text = _fragment(smap, found, args.port)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.tmp-")
-    with os.fdopen(fd, "w") as fh:
-        fh.write(text)
-    os.chmod(tmp, 0o644)
-    os.replace(tmp, out)
+    with replacing(out, "--out") as tmp:
+        tmp.write_text(text, encoding="utf-8")
     changed = [line for line in text.splitlines() if "differs" in line]
     print(f"wrote {out}: {len(found)} joint(s), {len(changed)} differ from the robot file")
     for line in changed:

@@ -34,6 +34,8 @@ from stance.errors import OptionError
 from stance.hardware.options import check_output_file
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.watch import Sample
+from stance.output_files import replacing
+from stance.outputs import remove_stale
 
 FLUSH_ROWS = 50
 QUANTITIES = ("goal", "present", "load", "voltage", "temperature")
@@ -87,7 +89,9 @@ class PlayLog:
         self.path, self.summary_path = check_log_paths(path, overwrite, inputs)
         self.smap = smap
         self.index = {c.id: j for j, c in enumerate(smap.channels)}
-        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.name}.tmp-")
+        remove_stale(self.path.parent, self.path.name)  # what a killed play left
+        prefix = f".{self.path.name}.tmp-{os.getpid()}-"  # remove_stale's name for it
+        fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=prefix)
         self.tmp = Path(tmp)
         self.fh: TextIO | None = os.fdopen(fd, "w", newline="")
         self.writer = csv.writer(self.fh)
@@ -158,15 +162,9 @@ def _jsonable(x: Any) -> Any:
 
 def write_json(path: Path, doc: dict[str, Any]) -> None:
     """``doc`` as JSON at ``path``, via a temporary file in the same folder."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.tmp-")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(json.dumps(doc, indent=2, default=_jsonable) + "\n")
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    text = json.dumps(doc, indent=2, default=_jsonable) + "\n"
+    with replacing(path, "--log") as tmp:
+        tmp.write_text(text, encoding="utf-8")
 
 
 def servo_map_summary(smap: ServoMap) -> list[dict[str, object]]:
