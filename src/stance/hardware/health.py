@@ -11,7 +11,7 @@ the robot file's ``[servo_safety]``, see docs/hardware.md):
 * Max Torque (14) or Torque Limit (34) is below ``min_torque_fraction`` x 1023
   (an Alarm Shutdown sets Torque Limit to 0 while Torque Enable still reads 1:
   the servo answers but is limp). It is never restored without
-  ``--restore-torque-limit``;
+  ``--restore-torque-limit`` (which moves nothing: see ``restore_torque_limits``);
 * CW = CCW Angle Limit = 0 (wheel mode: the servo would spin), or its angle
   limits (6, 8) are narrower than the robot file's limits for that joint (a
   goal beyond them is refused by the servo, silently under SYNC_WRITE);
@@ -237,20 +237,41 @@ def health_check(bus: Bus, smap: ServoMap, safety: ServoSafety) -> HealthReport:
     return report
 
 
+RESTORE_SPEED = 0.3  # [rad/s] Moving Speed left on a restored servo (teach's hold speed)
+
+
 def restore_torque_limits(
     bus: Bus, report: HealthReport, smap: ServoMap, safety: ServoSafety
 ) -> list[str]:
-    """Torque Limit = Max Torque on servos whose limit is too low and that report no error."""
+    """Torque Limit = Max Torque on servos whose limit is too low and that report no error.
+
+    Moves nothing: a servo that an alarm left limp still has Torque Enable 1 and its old
+    Goal Position (and maybe Moving Speed 0, no limit), so restoring its torque alone would
+    drive it there. First Goal Position = Present Position (clipped into the servo's own
+    angle limits) at ``RESTORE_SPEED``, then torque off (a Goal Position WRITE turns an AX
+    servo's torque on), read back, and only then the Torque Limit. The servo stays limp
+    where it is; ``play`` or ``goto`` ramps it from there.
+    """
     done = []
     min_torque = int(np.ceil(safety.min_torque_fraction * 1023))
+    speed = int(smap.speed_units(np.array([RESTORE_SPEED]))[0])
     for c in smap.channels:
         t = report.tables[c.id]
         if t.word("torque_limit") >= min_torque or t.error or t.word("max_torque") < min_torque:
             continue
+        present = bus.read_word(c.id, p.ADDR_PRESENT)
+        cw, ccw = t.word("cw_angle_limit"), t.word("ccw_angle_limit")
+        goal = int(np.clip(present, cw, ccw)) if cw or ccw else present
+        bus.write(c.id, p.ADDR_GOAL, goal.to_bytes(2, "little") + speed.to_bytes(2, "little"))
+        bus.set_torque([c.id], False)
         value = t.word("max_torque")
         bus.write(c.id, p.ADDR_TORQUE_LIMIT, value.to_bytes(2, "little"))
         back = bus.read_word(c.id, p.ADDR_TORQUE_LIMIT)
-        done.append(f"{smap.label(c.id)}: Torque Limit {t.word('torque_limit')} -> {back}")
+        done.append(
+            f"{smap.label(c.id)}: Torque Limit {t.word('torque_limit')} -> {back}; "
+            f"first Goal Position = Present Position (tick {goal}) at {RESTORE_SPEED:g} rad/s "
+            "and torque off: nothing moved, the servo stays limp where it is"
+        )
     return done
 
 
