@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
+import re
 import time
+from pathlib import Path
 
+import pytest
+
+import stance
 from stance.cli import main
 
 
@@ -37,3 +42,42 @@ def _knee_pose(smap, q_knee: float):
     q = np.zeros(len(smap.ids))
     q[smap.ids.index(13)] = q_knee
     return q
+
+
+OWN_ALARMS = [
+    ("temperature_limit", 150, r"Temperature Limit \(11\) is 150 deg C \(150\); valid: 65\.\.80"),
+    ("temperature_limit", 60, r"Temperature Limit \(11\) is 60 deg C \(60\); valid: 65\.\.80"),
+    ("min_voltage_limit", 50, r"Min Voltage Limit \(12\) is 5 V \(50\); valid: 6\.\.8 V"),
+    ("max_voltage_limit", 250, r"Max Voltage Limit \(13\) is 25 V \(250\); valid: 9\.\.14 V"),
+    ("max_voltage_limit", 150, r"Max Voltage Limit \(13\) is 15 V \(150\); valid: 9\.\.14 V"),
+]
+
+
+@pytest.mark.parametrize(("field", "value", "match"), OWN_ALARMS)
+def test_a_servo_whose_own_protection_is_off_is_refused(
+    capsys, emulator, write_trajectory, tmp_path, field, value, match
+) -> None:
+    emulator.set(11, field, value)
+    rc = main(["robot", "check", "--port", emulator.port])
+    out, _ = capsys.readouterr()
+    assert rc == 1 and re.search(r"not fit to move: servo ID 11 \(r_hip_pitch\): " + match, out)
+    assert out.splitlines()[-1] == "17 of 18 servos fit to move"
+    log = tmp_path / "l.csv"
+    rc = main(
+        ["robot", "play", str(write_trajectory()), "--log", str(log), "--port", emulator.port]
+    )
+    _, err = capsys.readouterr()
+    assert rc == 1 and len(err.strip().splitlines()) == 1 and re.search(match, err), err
+    assert emulator.goal_records() == []
+
+
+def test_servo_safety_limits_must_agree(tmp_path) -> None:
+    from stance.errors import DescriptionError
+    from stance.model.description import load_description
+
+    src = (Path(stance.__file__).parent / "robots" / "bioloid.toml").read_text()
+    bad = tmp_path / "r.toml"
+    bad.write_text(src.replace("min_voltage_limit = 6.0", "min_voltage_limit = 8.5"))
+    with pytest.raises(DescriptionError, match=r"servo_safety\.min_voltage: min_voltage_"
+                       r"limit = 8\.5 is above min_voltage = 8"):  # fmt: skip
+        load_description(bad)

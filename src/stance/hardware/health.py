@@ -17,6 +17,10 @@ the robot file's ``[servo_safety]``, see docs/hardware.md):
   goal beyond them is refused by the servo, silently under SYNC_WRITE);
 * Present Temperature (43) >= ``max_temperature``;
 * Present Voltage (42) < ``min_voltage``;
+* the servo's own protection is off or too late: Temperature Limit (11) outside
+  ``max_temperature`` .. ``max_temperature_limit``, Min Voltage Limit (12) outside
+  ``min_voltage_limit`` .. ``min_voltage``, Max Voltage Limit (13) outside the supply
+  voltage .. ``max_voltage_limit`` (Alarm LED (17) is not checked: it only lights the LED);
 * Alarm Shutdown (18) lacks overload (0x20) or overheating (0x04);
 * Status Return Level (16) is not 2 (a WRITE without a status packet can fail
   unnoticed).
@@ -24,6 +28,7 @@ the robot file's ``[servo_safety]``, see docs/hardware.md):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
@@ -215,6 +220,7 @@ def check_tables(
                 f"is {t.voltage:.1f} V; valid: at least {safety.min_voltage:g} V "
                 "(servo_safety.min_voltage; the AX-12A cuts out below 6 V); charge the battery",
             )
+        out.extend(_own_alarm_problems(t, smap, safety, label))
         if t.byte("shutdown") & SHUTDOWN_REQUIRED != SHUTDOWN_REQUIRED:
             bad(
                 "Alarm Shutdown (18)",
@@ -226,6 +232,39 @@ def check_tables(
                 "Status Return Level (16)",
                 f"is {t.byte('status_return_level')}; valid: 2 (every instruction answered)",
             )
+    return out
+
+
+def _own_alarm_problems(
+    t: ServoTable, smap: ServoMap, safety: ServoSafety, label: str
+) -> list[Problem]:
+    """The EEPROM limits at which the servo's own alarm fires, against ``[servo_safety]``.
+
+    Temperature Limit (11) in max_temperature..max_temperature_limit: lower, the servo cuts
+    out before the watch stops the play; higher (up to 150), it protects nothing. Min Voltage
+    Limit (12) in min_voltage_limit..min_voltage and Max Voltage Limit (13) in the supply
+    voltage..max_voltage_limit: outside, an under- or over-voltage raises no alarm.
+    """
+    out = []
+    checks = (
+        ("Temperature Limit (11)", t.byte("temperature_limit"), 1.0, "deg C",
+         math.ceil(safety.max_temperature), math.floor(safety.max_temperature_limit),
+         "servo_safety.max_temperature .. max_temperature_limit"),
+        ("Min Voltage Limit (12)", t.byte("min_voltage_limit"), 0.1, "V",
+         math.ceil(safety.min_voltage_limit * 10 - 1e-9), math.floor(safety.min_voltage * 10 + 1e-9),
+         "servo_safety.min_voltage_limit .. min_voltage"),
+        ("Max Voltage Limit (13)", t.byte("max_voltage_limit"), 0.1, "V",
+         math.ceil(smap.supply_voltage * 10 - 1e-9),
+         math.floor(safety.max_voltage_limit * 10 + 1e-9),
+         "servo_bus.supply_voltage .. servo_safety.max_voltage_limit"),
+    )  # fmt: skip
+    for register, raw, unit, name, lo, hi, where in checks:
+        if not lo <= raw <= hi:
+            out.append(Problem(t.id, label, register, (
+                f"is {raw * unit:g} {name} ({raw}); valid: {lo * unit:g}..{hi * unit:g} {name} "
+                f"({where}; the servo's own alarm: AX-12A factory 70 deg C, 6.0..14.0 V; "
+                "set it with a Dynamixel tool)"
+            )))  # fmt: skip
     return out
 
 

@@ -59,6 +59,7 @@ class ServoMap:
     loaded_speed_fraction: float  # of max_speed, for the speed check
     joint_names: tuple[str, ...]  # every joint of the robot file, in order
     channels: tuple[ServoChannel, ...]
+    supply_voltage: float = 12.0  # [V] the robot file's servo_bus.supply_voltage
 
     @classmethod
     def from_description(cls, desc: RobotDescription) -> ServoMap:
@@ -115,6 +116,7 @@ class ServoMap:
             loaded_speed_fraction=derate,
             joint_names=tuple(desc.joint_names),
             channels=tuple(channels),
+            supply_voltage=bus.supply_voltage,
         )
 
     # ------------------------------------------------------------------ lookup

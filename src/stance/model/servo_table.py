@@ -144,6 +144,10 @@ class ServoSafety:
     loaded_speed_fraction: float = 0.7  # the speed check uses this x the no-load speed
     max_load_fraction: float = 0.9  # Present Load (40) above this x max torque stops a play
     tracking_bound: float = 0.2  # [rad] present position farther than this from the goals stops
+    # the servo's own alarms (EEPROM), so its protection is on (AX-12A factory: 70 C, 6.0-14.0 V)
+    max_temperature_limit: float = 80.0  # [deg C] Temperature Limit (11) max_temperature..this
+    min_voltage_limit: float = 6.0  # [V] Min Voltage Limit (12) this..min_voltage
+    max_voltage_limit: float = 14.0  # [V] Max Voltage Limit (13) supply voltage..this
 
 
 def parse_servo_safety(top: TableReader, source: str) -> ServoSafety:
@@ -157,4 +161,16 @@ def parse_servo_safety(top: TableReader, source: str) -> ServoSafety:
     for k, v in kw.items():
         if k.endswith("_fraction") and v > 1.0:
             r.fail(r.key(k), f"got {v}; valid: a fraction in (0, 1]")
-    return ServoSafety(**kw)
+    out = ServoSafety(**kw)
+    for low, high in (
+        ("max_temperature", "max_temperature_limit"),
+        ("min_voltage_limit", "min_voltage"),
+        ("min_voltage", "max_voltage_limit"),
+    ):
+        if getattr(out, low) > getattr(out, high):
+            r.fail(
+                r.key(high if r.has(high) else low),
+                f"{low} = {getattr(out, low):g} is above {high} = {getattr(out, high):g}; "
+                f"valid: {low} <= {high}",
+            )
+    return out
