@@ -10,6 +10,8 @@ import pytest
 
 import stance
 from stance.cli import main
+from stance.hardware import budget as bb
+from stance.hardware import protocol as p
 
 
 def _word(table: list[int], address: int) -> int:
@@ -81,3 +83,20 @@ def test_servo_safety_limits_must_agree(tmp_path) -> None:
     with pytest.raises(DescriptionError, match=r"servo_safety\.min_voltage: min_voltage_"
                        r"limit = 8\.5 is above min_voltage = 8"):  # fmt: skip
         load_description(bad)
+
+
+def test_the_rate_is_costed_at_the_given_baudrate(capsys, emulator, write_trajectory, smap) -> None:
+    traj = str(write_trajectory())
+    args = ["robot", "play", traj, "--port", emulator.port, "--baudrate", "57600", "--dry-run"]
+    rc = main([*args, "--rate", "500"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert re.search(r"--rate 500: above 58 Hz, the most the bus carries .* at 57600 bit/s", err)
+    rc = main(args)
+    out, _ = capsys.readouterr()
+    # 57600 bit/s: SYNC_WRITE 17.0 ms + 18 x READ (about 3.8 + 0.5 + 0.2 ms): 6-7 Hz, not 39
+    slow = smap.at_baudrate(57600)
+    rate = bb.sustainable_rate(slow, bb.read_time(slow, p.WATCH_LENGTH, 500e-6, 0.0))
+    assert 1 <= rate < 10
+    assert rc == 0 and re.search(rf"rate: {rate:g} Hz \(the bus sustains {rate:g} Hz", out), out
+    assert emulator.goal_records() == []

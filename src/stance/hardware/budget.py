@@ -171,7 +171,17 @@ def choose_rate(
     file_rate: float,
     measure: bool = True,
 ) -> RateChoice:
-    """``asked``, or the sustainable rate; the watch plan at it (reads only, nothing moves)."""
+    """``asked``, or the sustainable rate; the watch plan at it (reads only, nothing moves).
+
+    Costed at the bus's own baud rate (``--baudrate``), not the robot file's."""
+    smap = smap.at_baudrate(bus.baudrate)
+    if asked is not None and asked > math.floor(max_rate(smap)):
+        top = math.floor(max_rate(smap))
+        raise OptionError(
+            f"--rate {asked:g}: above {top} Hz, the most the bus carries (one SYNC_WRITE of "
+            f"goal and speed to {len(smap.channels)} servos takes {write_time(smap) * 1e3:.2f} "
+            f"ms at {smap.baudrate} bit/s); valid: [{MIN_RATE:g}, {top}] Hz at this baud rate"
+        )
     latency = bus.info.latency if bus.info.latency is not None else 0.0
     computed = read_time(smap, p.WATCH_LENGTH, return_delay, latency)
     measured = measure_read(bus, smap) if measure else 0.0

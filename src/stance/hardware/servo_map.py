@@ -17,6 +17,7 @@ stall torque).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -118,6 +119,12 @@ class ServoMap:
             channels=tuple(channels),
             supply_voltage=bus.supply_voltage,
         )
+
+    def at_baudrate(self, baudrate: int | None) -> ServoMap:
+        """The same map on a bus at ``baudrate`` (``--baudrate``; None: the robot file's)."""
+        if baudrate is None or baudrate == self.baudrate:
+            return self
+        return dataclasses.replace(self, baudrate=int(baudrate))
 
     # ------------------------------------------------------------------ lookup
     @property
