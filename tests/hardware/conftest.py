@@ -88,5 +88,8 @@ def write_trajectory(tmp_path: Path, desc: RobotDescription) -> TrajectoryWriter
 def full_rate(smap: ServoMap) -> float:
     """The rate at which the emulator's bus (no byte timing) reads every servo every cycle."""
     from stance.hardware import budget as bb
+    from stance.hardware import protocol as p
 
-    return bb.sustainable_rate(smap, bb.read_time(smap, 8, bb.FACTORY_RETURN_DELAY, 0.0))
+    return bb.sustainable_rate(
+        smap, bb.read_time(smap, p.WATCH_LENGTH, bb.FACTORY_RETURN_DELAY, 0.0)
+    )

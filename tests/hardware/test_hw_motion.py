@@ -43,7 +43,7 @@ def test_the_simulators_1khz_file_plays_at_the_rate_the_bus_sustains(
                   out)  # fmt: skip
     assert m, out
     rate = float(m.group(1))
-    assert rate <= full_rate and "watch: READ 36+8 of every servo every cycle" in out
+    assert rate <= full_rate and "watch: READ 32+12 of every servo every cycle" in out
     summary = json.loads(log.with_suffix(".json").read_text())
     assert summary["fault"] is None and summary["rows"] == int(np.ceil(rate)) + 1
     traj = load_joint_trajectory(path, desc.joint_names)
@@ -151,7 +151,7 @@ def test_a_rate_above_the_sustained_one_reads_the_servos_in_turn(
     rc, out, err = play(capsys, write_trajectory(duration=0.5, rate=100), "--port", emulator.port,
                         "--rate", 100, "--log", tmp_path / "l.csv")  # fmt: skip
     assert rc == 0, err
-    assert re.search(r"watch: READ 36\+8 of \d+ of 18 servos a cycle in turn", out), out
+    assert re.search(r"watch: READ 32\+12 of \d+ of 18 servos a cycle in turn", out), out
     rows = list(csv.DictReader((tmp_path / "l.csv").open()))
     play_rows = [r for r in rows if r["phase"] == "play"]
     read = [sum(1 for k, v in r.items() if k.startswith("present_") and v) for r in play_rows]

@@ -24,6 +24,7 @@ import os
 import re
 import select
 import stat
+import termios
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
@@ -49,6 +50,18 @@ class ServoFault(HardwareError):
         self.servo_id = servo_id
         self.kind = kind  # "silent", "corrupt", "error"
         self.error = error  # status error bits, for kind "error"
+
+
+class PortGone(HardwareError):
+    """The serial device itself failed (unplugged adapter, lost power): nothing more can be
+    sent or read."""
+
+
+def _strerror(exc: BaseException) -> str:
+    args = exc.args
+    if len(args) == 2 and isinstance(args[0], int):  # termios.error, OSError: (errno, text)
+        return f"{args[1]}, errno {args[0]}"
+    return str(exc) or type(exc).__name__
 
 
 def check_port_path(path: str) -> None:
@@ -209,7 +222,10 @@ class Bus:
 
     def close(self) -> None:
         if self.port is not None and self.port.is_open:
-            self.port.closePort()
+            try:
+                self.port.closePort()
+            except (OSError, termios.error):  # the device is gone already
+                pass
         self.port = None
 
     def __enter__(self) -> Bus:
@@ -279,9 +295,12 @@ class Bus:
         port = self._require()
         try:
             return fn(port, *args)
-        except (OSError, ValueError) as exc:  # serial.SerialException is an OSError
-            raise HardwareError(
-                f"port {self.path}: I/O error ({exc}); adapter unplugged?"
+        except (OSError, ValueError, termios.error) as exc:
+            # serial.SerialException is an OSError; a tty whose adapter vanished fails
+            # tcflush with termios.error (EIO), which is not one
+            raise PortGone(
+                f"port {self.path}: the serial device failed ({_strerror(exc)}): "
+                "the USB adapter was unplugged or lost power"
             ) from None
         finally:
             port.is_using = False  # an exception mid-packet must not leave the port "busy"

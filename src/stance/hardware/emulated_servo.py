@@ -21,8 +21,12 @@ e-manual (``docs/en/dxl/ax/ax-12a.md``) unless marked *emulator choice*:
 * Supply: Present Voltage is the supply (the robot file's or ``--supply-voltage``);
   a fault can set one servo's reading.
 * Faults on one servo: ``limp`` (no torque, no alarm: a broken motor lead or
-  a slipped horn), ``block`` (the horn cannot move), corrupted or lost replies
-  (the next N or all), an extra reply delay, alarm bits.
+  a slipped horn), ``block`` (the horn cannot move), ``stuck`` (the horn cannot
+  pass one position: a stripped gear tooth; pushing against it reads the whole
+  Torque Limit), corrupted or lost replies (the next N or all), an extra reply
+  delay, alarm bits, ``reboot`` (:meth:`EmulatedServo.reboot`: RAM to its
+  power-on values, Torque Enable 0, silent for a while), a supply that sags
+  at a rate [V/s], extra heat [deg C/s at full load], replies from another ID.
 """
 
 from __future__ import annotations
@@ -86,6 +90,13 @@ class EmulatedServo:
         self.limp = False
         self.blocked = False
         self.load = 0.0  # external load, signed fraction of full torque
+        self.quiet_until = -1.0  # [s] silent until then (booting after a reboot)
+        self.stuck: float | None = None  # [tick] the horn cannot pass this position
+        self.stuck_side = 1  # +1: the horn stays at or above it, -1: at or below
+        self.sag = 0.0  # [V/s] the supply reading falls this fast
+        self.heat = 0.0  # [deg C/s] extra heating at full load
+        self.reply_id: int | None = None  # status packets carry this ID instead of its own
+        self.volts = motion.voltage / 10.0  # [V] the supply it measures
         self._sync_present()
 
     # ------------------------------------------------------------------ table access
@@ -110,6 +121,8 @@ class EmulatedServo:
             self.pos = float(value)
         if name == "present_temperature":
             self.temp = float(value)
+        if name == "present_voltage":
+            self.volts = value / 10.0
 
     @property
     def id(self) -> int:
@@ -139,14 +152,18 @@ class EmulatedServo:
         elif active and not self.blocked:
             v = self.motion.max_speed if units == 0 else units * self.motion.ticks_per_speed_unit
             v = min(v, self.motion.max_speed)
-            if abs(err) <= v * dt:
-                self.pos = float(goal)
-            else:
-                self.pos += math.copysign(v * dt, err)
+            new = float(goal) if abs(err) <= v * dt else self.pos + math.copysign(v * dt, err)
+            if self.stuck is not None:  # a stripped gear: the horn stops there
+                new = min(new, self.stuck) if self.stuck_side < 0 else max(new, self.stuck)
+            if new != self.pos:
                 speed = min(1023, int(round(v / self.motion.ticks_per_speed_unit)))
                 speed |= 0x400 if err < 0 else 0  # bit 10: CW (decreasing position)
+            self.pos = new
         self._store(p.FIELDS["present_speed"], speed)
-        self._store(p.FIELDS["present_load"], self._load_word(err))
+        self._store(p.FIELDS["present_load"], self._load_word(goal - self.pos))
+        if self.sag:
+            self.volts = max(0.0, self.volts - self.sag * dt)
+            self._store(p.FIELDS["present_voltage"], int(round(10 * self.volts)))
         self._heat(dt)
         if self._conditions() & self.get("shutdown"):  # Alarm Shutdown: torque off, and stays
             self._store(p.FIELDS["torque_limit"], 0)
@@ -156,17 +173,24 @@ class EmulatedServo:
         if not self.driving():
             return 0
         limit = self.get("torque_limit") / 1023.0
-        if self.blocked and abs(err) > 0.5:
+        if (self.blocked or self._against_stuck(err)) and abs(err) > 0.5:
             frac = math.copysign(limit, err)
         else:
             frac = math.copysign(min(abs(self.load), limit), self.load)
         magnitude = min(1023, int(round(abs(frac) * 1023)))
         return magnitude | (0x400 if frac < 0 else 0)
 
+    def _against_stuck(self, err: float) -> bool:
+        """Whether the goal lies beyond the stuck position, which the horn has reached."""
+        if self.stuck is None or abs(self.pos - self.stuck) > 0.5:
+            return False
+        return err * self.stuck_side < 0
+
     def _heat(self, dt: float) -> None:
         load = (self.get("present_load") & 0x3FF) / 1023.0
         target = self.motion.temperature + HEAT_RISE * load**2
         self.temp += (target - self.temp) * (1.0 - math.exp(-dt / THERMAL_TAU))
+        self.temp += self.heat * load * dt
         self._store(p.FIELDS["present_temperature"], min(255, int(round(self.temp))))
 
     def _sync_present(self) -> None:
@@ -249,12 +273,39 @@ class EmulatedServo:
         self.pending = None
         self._sync_present()
 
+    def reboot(self, now: float, quiet: float) -> None:
+        """A power glitch (*emulator choice* for the timing): the RAM area (24..49) back to
+        its power-on values (Torque Enable 0, Moving Speed 0, Torque Limit = Max Torque,
+        goal = where the horn is), alarms cleared, deaf and silent for ``quiet`` seconds."""
+        self.advance(now)
+        for f in p.CONTROL_TABLE:
+            if not f.eeprom and f.writable:
+                self._store(f, f.default)
+        self._store(p.FIELDS["torque_limit"], self.get("max_torque"))
+        self._store(p.FIELDS["goal_position"], int(round(self.pos)))
+        self.alarm = self.latched = 0
+        self.pending = None
+        self.quiet_until = now + quiet
+        self._sync_present()
+
+    def get_stuck(self, tick: float) -> None:
+        """The horn cannot pass ``tick`` from the side where it is now."""
+        self.stuck = float(tick)
+        self.stuck_side = 1 if self.pos >= tick else -1
+
+    def deaf(self, now: float) -> bool:
+        """Neither hears nor answers (``silent``, or booting after a reboot)."""
+        return self.silent or now < self.quiet_until
+
     # ------------------------------------------------------------------ faults
     def clear_faults(self) -> None:
         self.silent = self.limp = self.blocked = False
         self.corrupt = self.drop = 0
         self.extra_delay = self.load = 0.0
         self.alarm = 0
+        self.quiet_until = -1.0
+        self.stuck = self.reply_id = None
+        self.sag = self.heat = 0.0
 
     def take_reply(self) -> tuple[bool, bool]:
         """Whether the next status packet is (lost, corrupted); counts the faults down."""

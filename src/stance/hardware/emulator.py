@@ -27,7 +27,14 @@ What it does (the e-manual's behaviour unless marked *emulator choice*):
   ``overheating`` (alarm bits), ``delay`` (extra reply delay [s]), ``limp``
   (no torque, no alarm), ``block`` (the horn cannot move; full load),
   ``load`` (external load, signed fraction of full torque), ``temperature``
-  [deg C], ``voltage`` [V] (that servo's reading).
+  [deg C], ``voltage`` [V] (that servo's reading), ``reboot`` (RAM to
+  power-on values, Torque Enable 0, deaf for ``delay`` [s], default
+  ``REBOOT_QUIET``), ``unplug`` (the adapter vanishes: the server closes the
+  pseudo-terminal, and the host's port errors), ``stuck`` (the horn cannot pass
+  tick ``value``, 0: where it is), ``sag`` (the supply reading falls ``value``
+  V/s), ``heat`` (``value`` deg C/s more at full load), ``wrong_id`` (replies
+  carry ID ``value``, 0: ID + 1), ``late`` (replies ``delay`` [s] late, default
+  ``LATE_REPLY``: after any timeout the host waits).
 * Two servos with the same ID answer at once; their bytes collide
   (bitwise AND, as on an open-drain line).
 * With ``realtime``, the half-duplex wire is modelled: each packet occupies it
@@ -46,7 +53,10 @@ from stance.hardware.servo_map import ServoMap
 FAULT_KINDS = (
     "silent", "corrupt", "drop", "overload", "overheating", "delay",
     "limp", "block", "load", "temperature", "voltage",
+    "reboot", "unplug", "stuck", "sag", "heat", "wrong_id", "late",
 )  # fmt: skip
+REBOOT_QUIET = 0.02  # [s] a rebooted servo is deaf this long (emulator choice)
+LATE_REPLY = 0.2  # [s] default delay of a ``late`` reply: beyond the pty's 50 ms margin
 
 
 @dataclass(frozen=True)
@@ -56,7 +66,7 @@ class Fault:
     kind: str  # one of FAULT_KINDS
     servo_id: int
     after_goals: int = 0  # becomes active when this many goal packets have arrived
-    delay: float = 0.0  # [s] extra reply delay (kind "delay")
+    delay: float = 0.0  # [s] extra reply delay (delay, late), deaf time (reboot)
     value: float = 0.0  # count (corrupt, drop; 0 = all), fraction (load), deg C, V
 
     def __post_init__(self) -> None:
@@ -134,6 +144,7 @@ class AxBusModel:
         self.fault_log: list[FaultRecord] = []
         self.pending_faults: list[Fault] = []
         self._goal_taken = False
+        self.unplugged = False  # an "unplug" fault: the server closes the port
 
     def servo(self, servo_id: int) -> EmulatedServo:
         for s in self.servos:
@@ -157,13 +168,26 @@ class AxBusModel:
             self.pending_faults.remove(f)
             s = self.servo(f.servo_id)
             s.advance(now)  # the state up to now under the old conditions
-            self._apply(s, f)
+            self._apply(s, f, now)
             self.fault_log.append(FaultRecord(f, now, self.stats.goal_packets))
 
-    @staticmethod
-    def _apply(s: EmulatedServo, f: Fault) -> None:
+    def _apply(self, s: EmulatedServo, f: Fault, now: float) -> None:
         count = int(f.value) if f.value > 0 else -1
-        if f.kind == "silent":
+        if f.kind == "reboot":
+            s.reboot(now, f.delay or REBOOT_QUIET)
+        elif f.kind == "unplug":
+            self.unplugged = True
+        elif f.kind == "stuck":
+            s.get_stuck(f.value or s.pos)
+        elif f.kind == "sag":
+            s.sag = f.value
+        elif f.kind == "heat":
+            s.heat = f.value
+        elif f.kind == "wrong_id":
+            s.reply_id = int(f.value) or (s.id + 1) % 254
+        elif f.kind == "late":
+            s.extra_delay = f.delay or LATE_REPLY
+        elif f.kind == "silent":
             s.silent = True
         elif f.kind == "corrupt":
             s.corrupt = count
@@ -242,7 +266,7 @@ class AxBusModel:
         ident, inst, params = pkt[2], pkt[4], pkt[5:-1]
         name = p.INSTRUCTION_NAMES.get(inst, f"0x{inst:02X}")
         self.stats.packets[name] = self.stats.packets.get(name, 0) + 1
-        targets = [s for s in self.servos if not s.silent and ident in (s.id, p.BROADCAST_ID)]
+        targets = [s for s in self.servos if not s.deaf(now) and ident in (s.id, p.BROADCAST_ID)]
         if p.checksum(pkt[2:-1]) != pkt[-1]:
             self.stats.checksum_errors += 1
             replies = [
@@ -281,7 +305,7 @@ class AxBusModel:
             lost, corrupt = s.take_reply()
             if lost:
                 continue
-            pkt = bytearray(p.packet(ident, err, data))
+            pkt = bytearray(p.packet(ident if s.reply_id is None else s.reply_id, err, data))
             if corrupt:
                 pkt[-1] ^= 0xFF
             packets.append(pkt)
@@ -350,7 +374,7 @@ class AxBusModel:
         for k in range(2, len(params), length + 1):
             ident, data = params[k], params[k + 1 : k + 1 + length]
             for s in by_id.get(ident, []):
-                if not s.silent:
+                if not s.deaf(now):
                     err = s.write(address, data, now)
                     s.latched |= err
                     if not err:

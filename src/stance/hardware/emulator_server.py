@@ -59,22 +59,35 @@ class PtyServer:
     def __init__(self, model: AxBusModel, *, spin: float = 0.0):
         self.model = model
         self.spin = spin  # [s] keep busy-polling this long after the last byte (0: never)
-        self.master, slave = pty.openpty()
-        self.port = os.ttyname(slave)
-        tty.setraw(slave)  # raw before any host opens it; pyserial sets raw too
-        os.close(slave)
-        _nonblocking(self.master)
+        self.master = -1
+        self.port = ""
+        self.plug()
         self.queue: list[tuple[float, bytes]] = []  # status packets not yet due
         self.last_rx = -1e9
         self.attached = False
         self.dropped = 0  # reply bytes the host's buffer had no room for
         self.stop_requested = False  # set by a control "stop" request
 
+    def plug(self) -> None:
+        """A new pseudo-terminal (at start, and after an ``unplug`` fault on reset)."""
+        self.master, slave = pty.openpty()
+        self.port = os.ttyname(slave)
+        tty.setraw(slave)  # raw before any host opens it; pyserial sets raw too
+        os.close(slave)
+        _nonblocking(self.master)
+
     def close(self) -> None:
-        os.close(self.master)
+        if self.master >= 0:
+            os.close(self.master)
+        self.master = -1
 
     def pump(self, now: float) -> None:
         """Read what the host sent, let the model answer, send what is due."""
+        if self.model.unplugged or self.master < 0:  # the adapter is gone: its tty hangs up
+            self.close()
+            self.queue.clear()
+            self.attached = False
+            return
         try:
             data = os.read(self.master, 4096)
             self.attached = True
@@ -114,10 +127,10 @@ class PtyServer:
                 control.poll(self)
             if self.busy(now):
                 continue
-            fds = [self.master] if self.attached else []
+            fds = [self.master] if self.attached and self.master >= 0 else []
             if control is not None:
                 fds.append(control.fd_in)
-            timeout = 0.05 if self.attached else 0.002
+            timeout = 0.05 if self.attached or self.master < 0 else 0.002
             select.select(fds, [], [], timeout)
 
 
@@ -194,9 +207,11 @@ def handle_request(server: PtyServer, req: dict[str, Any]) -> dict[str, Any]:
     if op == "reset":
         model.reset(now)
         server.queue.clear()
+        if server.master < 0:  # unplugged: plug a new adapter in
+            server.plug()
         if "realtime" in req:
             model.realtime = bool(req["realtime"])
-        return {"ok": True}
+        return {"ok": True, "port": server.port}
     if op == "set":
         model.servo(int(req["id"])).set(req["field"], int(req["value"]))
         return {"ok": True}
@@ -273,7 +288,7 @@ class EmulatorProcess:
 
     def reset(self, realtime: bool | None = None) -> None:
         kw = {} if realtime is None else {"realtime": realtime}
-        self.request("reset", **kw)
+        self.port = self.request("reset", **kw)["port"]
 
     def inject(
         self,
@@ -336,15 +351,19 @@ class EmulatorProcess:
 
 FAULT_HELP = (
     "KIND:ID[:VALUE][@AFTER_GOALS], KIND one of silent, corrupt[:N], drop[:N], overload, "
-    "overheating, delay:MS, limp, block, load:FRACTION, temperature:C, voltage:V"
+    "overheating, delay:MS, limp, block, load:FRACTION, temperature:C, voltage:V, "
+    "reboot[:MS deaf], unplug, stuck[:TICK], sag:V_PER_S, heat:C_PER_S, wrong_id[:ID], "
+    "late[:MS]"
 )
 
 
 def parse_fault(spec: str) -> Fault:
     """``KIND:ID[:VALUE][@AFTER_GOALS]``, e.g. ``silent:13@50``, ``delay:9:40``, ``corrupt:7:1``.
 
-    VALUE: delay [ms]; corrupt and drop: how many replies (default all); load:
-    signed fraction of full torque; temperature [deg C]; voltage [V].
+    VALUE: delay, late [ms]; reboot: how long it is deaf [ms]; corrupt and drop: how many
+    replies (default all); load: signed fraction of full torque; temperature [deg C];
+    voltage [V]; stuck: the tick it cannot pass; sag [V/s]; heat [deg C/s at full load];
+    wrong_id: the ID its replies carry.
     """
     head, _, after = spec.partition("@")
     parts = head.split(":")
@@ -355,7 +374,7 @@ def parse_fault(spec: str) -> Fault:
         value = float(parts[2]) if len(parts) > 2 else 0.0
         if not math.isfinite(value):
             raise ValueError(f"VALUE {parts[2]} is not finite")
-        if kind == "delay":
+        if kind in ("delay", "late", "reboot"):
             return Fault(kind, ident, int(after) if after else 0, delay=value / 1000.0)
         return Fault(kind, ident, int(after) if after else 0, value=value)
     except (IndexError, ValueError) as exc:

@@ -43,7 +43,7 @@ from stance.errors import HardwareError, HealthError, OptionError
 from stance.hardware import budget as bb
 from stance.hardware import protocol as p
 from stance.hardware import schedule
-from stance.hardware.bus import Bus, ServoFault
+from stance.hardware.bus import Bus, PortGone, ServoFault
 from stance.hardware.health import HealthReport, health_check
 from stance.hardware.schedule import (
     Schedule,
@@ -174,12 +174,12 @@ class Player:
         """One cycle: SYNC_WRITE of row k's goals and speeds, then the watch reads."""
         assert self.watcher is not None and self.log is not None
         skip = frozenset(self.faulted)
-        goals = self._goals(sched.ticks[k], skip)
-        self.bus.write_goals(goals, self._goals(sched.speed[k], skip))
+        goals, speeds = self._goals(sched.ticks[k], skip), self._goals(sched.speed[k], skip)
+        self.bus.write_goals(goals, speeds)
         self.moved = True
         self.current, self.k = sched, k
         self.log.row(now, phase, k, late, goals)
-        self.watcher.note_goals(sched.q[k])
+        self.watcher.note_goals(sched.q[k], speeds)
         samples: dict[int, Sample] = {}
         try:
             self.watcher.read(self.cycle, samples, skip, check=phase != "stop")
@@ -242,6 +242,7 @@ class Player:
         q_now = smap.to_rad(self.health.present(smap))
         start = self._goals(smap.goal_ticks(np.clip(q_now, smap.lower, smap.upper)))
         self.bus.write_goals(start, self._goals(ramp.speed[0]))
+        self.watcher.note_goals(None, self._goals(ramp.speed[0]))
         self.moved = True
         self.log.row(time.monotonic(), "start", 0, 0.0, start)
         self.bus.set_torque(smap.ids, True)
@@ -274,6 +275,12 @@ class Player:
         if not self.moved or self.watcher is None or self.log is None:
             info["note"] = "nothing had moved"
             return
+        if reason == "port":
+            info["note"] = (
+                "the port is gone, nothing more can be sent: the servos keep their last goal "
+                "while powered"
+            )
+            return
         rows = decelerate(self.current, self.k, self.smap, pol.decel) if self.current else None
         t0 = time.monotonic()
         try:
@@ -303,7 +310,8 @@ class Player:
     def finish(self) -> PlayReport:
         """Moving Speed back to what each servo had; the timing statistics."""
         r = self.report
-        if self.moved and self.health is not None and not self.flag.abandon:
+        gone = r.fault is not None and r.fault.get("kind") == "port"
+        if self.moved and self.health is not None and not self.flag.abandon and not gone:
             speeds = {
                 i: t.word("moving_speed")
                 for i, t in self.health.tables.items()
@@ -361,6 +369,8 @@ def play(
                     if isinstance(exc, ServoFault)
                     else "health"
                     if isinstance(exc, HealthError)
+                    else "port"
+                    if isinstance(exc, PortGone)
                     else "bus"
                 )
                 if sid is not None:

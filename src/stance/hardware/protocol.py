@@ -147,9 +147,12 @@ ADDR_SHUTDOWN = FIELDS["shutdown"].address
 ADDR_TORQUE_LIMIT = FIELDS["torque_limit"].address
 ADDR_LOAD = FIELDS["present_load"].address
 
-# The watch read of a play cycle: Present Position .. Present Temperature (36..43)
-WATCH_ADDRESS = ADDR_PRESENT
-WATCH_LENGTH = ADDR_TEMPERATURE - ADDR_PRESENT + 1  # 8 bytes
+# The watch read of a play cycle: Moving Speed .. Present Temperature (32..43). Moving
+# Speed and Torque Limit (32..35, 4 bytes = 0.04 ms at 1 Mbps) show a reset (Moving
+# Speed back to its power-on 0, which a play never sends) and a lost torque (Torque
+# Limit 0 after an Alarm Shutdown) in the same READ as the position.
+WATCH_ADDRESS = ADDR_SPEED
+WATCH_LENGTH = ADDR_TEMPERATURE - ADDR_SPEED + 1  # 12 bytes
 
 # Baud rates dynamixel-sdk's PortHandler.setBaudRate accepts (its getCFlagBaud list)
 SDK_BAUDRATES = (

@@ -1,18 +1,28 @@
-"""Watching the servos during play: one READ of 36..43 per servo per cycle.
+"""Watching the servos during play: one READ of 32..43 per servo per cycle.
 
 Each cycle, after the SYNC_WRITE of the goals, the servos of the cycle's
 :class:`~stance.hardware.budget.WatchPlan` (all of them when the bus budget
-allows) are read from Present Position to Present Temperature (8 bytes). A
+allows) are read from Moving Speed to Present Temperature (12 bytes). A
 missing or corrupt reply is retried once (worn Bioloid cables produce single
 corrupt packets); two in a row are a fault. An error bit in a status packet
-is a fault at once. A servo stops the play, named with the quantity and the
+is a fault at once, and so, at the first read that shows it, is
+
+* a reset: Moving Speed reads 0, its power-on value, after a nonzero one was
+  sent (a play never sends 0): the servo rebooted (a brown-out, a loose
+  supply lead) and came back with Torque Enable 0, limp;
+* a lost torque: Torque Limit below ``servo_safety.min_torque_fraction`` x 1023
+  (an Alarm Shutdown sets it to 0 while Torque Enable still reads 1).
+
+A servo stops the play, named with the quantity and the
 limit, when for ``WATCH_CYCLES`` consecutive reads of it:
 
 * its present position is more than ``servo_safety.tracking_bound`` [rad]
   from every goal sent to it in the last ``TRACKING_LAG`` seconds (the
   servo may lag its goal by that much; a limp, blocked or slipped joint does
   not follow at all);
-* ``|Present Load|`` exceeds ``servo_safety.max_load_fraction`` of full torque;
+* ``|Present Load|`` exceeds ``servo_safety.max_load_fraction`` of the servo's
+  Torque Limit as read (a blocked servo reads its whole Torque Limit, which may be
+  below full torque);
 * Present Temperature >= ``servo_safety.max_temperature``;
 * Present Voltage < ``servo_safety.min_voltage``.
 
@@ -40,7 +50,7 @@ TRACKING_LAG = 0.1  # [s] a servo may lag its goals by this much
 
 @dataclass(frozen=True)
 class Sample:
-    """What one READ 36+8 returned."""
+    """What one READ 32+12 returned."""
 
     id: int
     position: int  # [tick]
@@ -48,6 +58,8 @@ class Sample:
     load: float  # signed fraction of full torque (+ = CCW)
     voltage: float  # [V]
     temperature: int  # [deg C]
+    moving_speed: int = -1  # Moving Speed as read [units]; -1: not read
+    torque_limit: int = 1023  # Torque Limit as read [of 1023]
 
     @classmethod
     def parse(cls, servo_id: int, data: bytes) -> Sample:
@@ -59,11 +71,14 @@ class Sample:
             p.signed_load(p.word(data, p.ADDR_LOAD, a)),
             data[p.ADDR_VOLTAGE - a] / 10.0,
             data[p.ADDR_TEMPERATURE - a],
+            p.word(data, p.ADDR_SPEED, a),
+            p.word(data, p.ADDR_TORQUE_LIMIT, a),
         )
 
 
 class WatchFault(ServoFault):
-    """A servo went past a watched bound (tracking, load, temperature, voltage)."""
+    """A servo went past a watched bound (tracking, load, temperature, voltage), was reset,
+    or lost its torque."""
 
 
 class Watcher:
@@ -77,10 +92,13 @@ class Watcher:
         self.counts: dict[tuple[int, str], int] = {}
         self.tracking = False  # checked only while the motion itself plays
         self.retried: list[str] = []  # the replies that needed their retry
+        self.speeds: dict[int, int] = {}  # the last Moving Speed sent to each servo
 
-    def note_goals(self, q: np.ndarray) -> None:
-        """The goals [rad] just sent (servo map order)."""
-        self.goals.append(np.asarray(q, dtype=float))
+    def note_goals(self, q: np.ndarray | None, speeds: dict[int, int] | None = None) -> None:
+        """The goals [rad] just sent (servo map order), and the Moving Speeds with them."""
+        if q is not None:
+            self.goals.append(np.asarray(q, dtype=float))
+        self.speeds.update(speeds or {})
 
     def reset_tracking(self, on: bool) -> None:
         self.tracking = on
@@ -142,6 +160,23 @@ class Watcher:
 
     def check(self, s: Sample) -> None:
         sf, label, n = self.safety, self.smap.label(s.id), WATCH_CYCLES
+        sent = self.speeds.get(s.id, 0)
+        if s.moving_speed == 0 and sent != 0:
+            raise WatchFault(
+                s.id,
+                "reset",
+                f"{label} was reset: Moving Speed reads 0, its power-on value, not the {sent} "
+                "sent (a servo that reboots comes back with Torque Enable 0, limp): check its "
+                "supply and cable",
+            )
+        min_torque = int(np.ceil(sf.min_torque_fraction * 1023))
+        if s.torque_limit < min_torque:
+            raise WatchFault(
+                s.id,
+                "torque",
+                f"{label} lost its torque: Torque Limit reads {s.torque_limit} (at least "
+                f"{min_torque}, servo_safety.min_torque_fraction; an Alarm Shutdown sets it to 0)",
+            )
         if self._count(s.id, "temperature", s.temperature >= sf.max_temperature):
             raise WatchFault(
                 s.id,
@@ -156,13 +191,15 @@ class Watcher:
                 f"{label} reads a {s.voltage:.1f} V supply for {n} reads (minimum "
                 f"{sf.min_voltage:g} V, servo_safety.min_voltage)",
             )
-        if self._count(s.id, "load", abs(s.load) > sf.max_load_fraction):
+        limit = s.torque_limit / 1023.0
+        if self._count(s.id, "load", abs(s.load) > sf.max_load_fraction * limit):
             raise WatchFault(
                 s.id,
                 "load",
-                f"{label} carries {abs(s.load):.0%} of full torque for {n} reads (limit "
-                f"{sf.max_load_fraction:.0%}, servo_safety.max_load_fraction): blocked or "
-                "overloaded",
+                f"{label} carries {abs(s.load):.0%} of full torque for {n} reads = "
+                f"{abs(s.load) / max(limit, 1e-9):.0%} of its Torque Limit {s.torque_limit} "
+                f"(limit {sf.max_load_fraction:.0%} of it, servo_safety.max_load_fraction): "
+                "blocked or overloaded",
             )
         err = self.tracking_error(s.id, s.position) if self.tracking else 0.0
         if self._count(s.id, "tracking", err > sf.tracking_bound):
