@@ -100,3 +100,72 @@ def test_the_rate_is_costed_at_the_given_baudrate(capsys, emulator, write_trajec
     assert 1 <= rate < 10
     assert rc == 0 and re.search(rf"rate: {rate:g} Hz \(the bus sustains {rate:g} Hz", out), out
     assert emulator.goal_records() == []
+
+
+def test_a_rate_that_bends_the_path_is_refused_naming_one_that_fits(
+    capsys, emulator, write_trajectory, desc, smap
+) -> None:
+    from stance.hardware.schedule import MAX_RESAMPLE_ERROR, resample_error
+    from stance.hardware.trajectory_file import load_joint_trajectory
+
+    path = write_trajectory(duration=1.5, scale=3.0)  # knee 1.2 rad in 1.5 s
+    traj = load_joint_trajectory(path, desc.joint_names)
+    assert resample_error(traj, smap, 50.0, 1.0)[0] < 1e-9  # the file's own rate: exact
+    assert resample_error(traj, smap, 2.0, 1.0)[0] > 0.25
+    rc = main(["robot", "play", str(path), "--port", emulator.port, "--rate", "2", "--dry-run"])
+    out, err = capsys.readouterr()
+    # exit 2 (a bad --rate) once player.py passes plan(..., asked=opt.rate is not None)
+    assert rc in (1, 2) and len(err.strip().splitlines()) == 1, err
+    m = re.search(r"played at 2 Hz the path is (\S+) rad from the file at servo ID "
+                  r"\d+ \(\w+\), line \d+ .*above the 0\.05 rad allowed.*it fits at --rate (\d+)",
+                  err)  # fmt: skip
+    assert m, err
+    fit = float(m.group(2))
+    assert resample_error(traj, smap, fit, 1.0)[0] <= MAX_RESAMPLE_ERROR
+    assert resample_error(traj, smap, fit - 1, 1.0)[0] > MAX_RESAMPLE_ERROR or fit == 50
+    rc = main(["robot", "play", str(path), "--port", emulator.port, "--rate", f"{fit:g}",
+               "--dry-run"])  # fmt: skip
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    assert emulator.goal_records() == []
+
+
+def test_the_bus_default_rate_that_bends_the_path_is_a_slow_bus(
+    capsys, emulator, write_trajectory
+) -> None:
+    path = write_trajectory(duration=1.0, scale=2.5)  # knee 1.0 rad in 1 s: 0.068 rad at 6 Hz
+    rc = main(["robot", "play", str(path), "--port", emulator.port, "--baudrate", "57600",
+               "--dry-run"])  # fmt: skip
+    _, err = capsys.readouterr()
+    assert rc == 1 and len(err.strip().splitlines()) == 1, err
+    assert re.search(r"played at [67] Hz the path is .* it fits at --rate \d+ \(above the rate "
+                     r"the bus sustains .* return delay", err), err  # fmt: skip
+    assert emulator.goal_records() == []
+
+
+def test_each_servos_watch_rate_is_said(capsys, emulator, write_trajectory, full_rate) -> None:
+    path = write_trajectory(duration=0.5, rate=100)
+    rc = main(["robot", "play", str(path), "--port", emulator.port, "--dry-run"])
+    out, err = capsys.readouterr()
+    assert rc == 0 and re.search(r"every servo every cycle \(each at \d+ Hz\)", out), out
+    rc = main(["robot", "play", str(path), "--port", emulator.port, "--rate", "100", "--dry-run"])
+    out, err = capsys.readouterr()
+    assert rc == 0, err
+    m = re.search(r"warning: at 100 Hz the bus reads (\d+) of 18 servos a cycle: each servo is "
+                  r"watched at ([\d.]+) Hz \(every (\d+) cycles\), so a fault is found up to "
+                  r"([\d.]+) s late \(3 reads\)", err)  # fmt: skip
+    assert m, err
+    assert float(m.group(2)) == pytest.approx(100 / int(m.group(3)), abs=0.05)
+
+
+def test_the_resampling_refusal_says_whose_rate_it_was(write_trajectory, desc, smap) -> None:
+    from stance.errors import HardwareError, OptionError
+    from stance.hardware.schedule import plan
+    from stance.hardware.trajectory_file import load_joint_trajectory
+
+    traj = load_joint_trajectory(write_trajectory(duration=1.5, scale=3.0), desc.joint_names)
+    with pytest.raises(OptionError, match=r"played at 2 Hz .* it fits at --rate \d+; nothing"):
+        plan(traj, smap, 2.0, 1.0, asked=True)
+    with pytest.raises(HardwareError, match=r"played at 2 Hz .* the bus sustains"):
+        plan(traj, smap, 2.0, 1.0, asked=False)
+    assert len(plan(traj, smap, 50.0, 1.0, asked=True).t) == 76

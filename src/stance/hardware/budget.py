@@ -98,7 +98,7 @@ class WatchPlan:
         how = "measured" if self.measured else "computed"
         period = 1e3 / self.rate
         who = (
-            "every servo every cycle"
+            f"every servo every cycle (each at {self.rate:g} Hz)"
             if self.full
             else f"{self.per_cycle} of {self.servos} servos a cycle in turn (each every "
             f"{self.every} cycles = {self.rate / self.every:.1f} Hz)"
@@ -210,4 +210,19 @@ def choose_rate(
             f"warning: one cycle needs {plan.cycle_cost * 1e3:.1f} ms of bus time, more than "
             f"the {1e3 / rate:.1f} ms period at {rate:g} Hz; expect late rows"
         )
+    if not plan.full:
+        warnings.append(watch_warning(plan, sustainable_rate(smap, cost)))
     return RateChoice(rate, source, plan, warnings)
+
+
+def watch_warning(plan: WatchPlan, full_rate: float) -> str:
+    """The line that says how slowly each servo is watched when the reads rotate."""
+    from stance.hardware.watch import WATCH_CYCLES  # watch imports this module
+
+    each = plan.rate / plan.every
+    return (
+        f"warning: at {plan.rate:g} Hz the bus reads {plan.per_cycle} of {plan.servos} servos "
+        f"a cycle: each servo is watched at {each:.1f} Hz (every {plan.every} cycles), so a "
+        f"fault is found up to {WATCH_CYCLES / each:.2f} s late ({WATCH_CYCLES} reads); every "
+        f"servo is read every cycle at up to {full_rate:g} Hz"
+    )

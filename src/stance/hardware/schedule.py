@@ -27,12 +27,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from stance.errors import TrajectoryFileError
+from stance.errors import HardwareError, OptionError, TrajectoryFileError
+from stance.hardware.budget import max_rate
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.trajectory_file import JointTrajectory
 
 SPEED_HEADROOM = 1.5  # Moving Speed = step speed x this (servos lag their goal)
 MOVING_SPEED_FLOOR = 0.2  # [rad/s] the lowest Moving Speed a streamed row gets (11.5 deg/s)
+MAX_RESAMPLE_ERROR = 0.05  # [rad] the played path may be this far from the file's (at its rows)
 
 
 @dataclass(frozen=True)
@@ -137,14 +139,99 @@ def speed_units(q: np.ndarray, smap: ServoMap, rate: float) -> np.ndarray:
     return smap.speed_units(v)
 
 
-def plan(traj: JointTrajectory, smap: ServoMap, rate: float, speed_scale: float) -> Schedule:
-    """Resample the file at ``rate`` on the wall clock (linear interpolation, no extrapolation)."""
+def _resample(
+    traj: JointTrajectory, smap: ServoMap, rate: float, speed_scale: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Times [s] and angles [rad] of the rows at ``rate`` (linear, no extrapolation)."""
     duration = (traj.t[-1] - traj.t[0]) / speed_scale  # [s] wall time
     n = int(math.ceil(duration * rate - 1e-9)) + 1
     t = np.arange(n) / rate
     tf = traj.t[0] + np.minimum(t * speed_scale, traj.t[-1] - traj.t[0])
     q_file = traj.q[:, smap.columns]
     q = np.column_stack([np.interp(tf, traj.t, q_file[:, j]) for j in range(q_file.shape[1])])
+    return t, q
+
+
+def resample_error(
+    traj: JointTrajectory, smap: ServoMap, rate: float, speed_scale: float
+) -> tuple[float, int, int]:
+    """The largest distance [rad] between the file's path and the path played at ``rate``
+    (both linear between their rows; before rounding to ticks), its servo column and file row.
+
+    The played path passes through the file's path at every played row, so the largest
+    distance between the two piecewise-linear paths lies at one of the file's rows.
+    """
+    t, q = _resample(traj, smap, rate, speed_scale)
+    tw = (traj.t - traj.t[0]) / speed_scale
+    q_file = traj.q[:, smap.columns]
+    played = np.column_stack([np.interp(tw, t, q[:, j]) for j in range(q.shape[1])])
+    dev = np.abs(played - q_file)
+    if dev.size == 0:
+        return 0.0, 0, 0
+    k, j = np.unravel_index(int(np.argmax(dev)), dev.shape)
+    return float(dev[k, j]), int(j), int(k)
+
+
+def fitting_rate(
+    traj: JointTrajectory, smap: ServoMap, rate: float, speed_scale: float, top: float
+) -> float | None:
+    """A whole rate above ``rate``, at most ``top``, whose resampling error fits (the lowest of
+    10 % steps and the file's own rate), or None."""
+    candidates = {math.floor(traj.rate / speed_scale)} if traj.rate > 0 else set()
+    r = math.floor(rate) + 1
+    while r <= top:
+        candidates.add(r)
+        r = max(r + 1, math.ceil(r * 1.1))
+    for r in sorted(c for c in candidates if rate < c <= top):
+        if resample_error(traj, smap, r, speed_scale)[0] <= MAX_RESAMPLE_ERROR:
+            return float(r)
+    return None
+
+
+def check_resampling(
+    traj: JointTrajectory, smap: ServoMap, rate: float, speed_scale: float, asked: bool | None
+) -> None:
+    """Refuse in one line a rate at which the played path leaves the file's by more than
+    ``MAX_RESAMPLE_ERROR``, naming a rate that fits (``asked``: the rate is ``--rate``, a bad
+    input, exit 2; else the rate the bus sustains, a slow bus, or not said: exit 1)."""
+    err, j, k = resample_error(traj, smap, rate, speed_scale)
+    if err <= MAX_RESAMPLE_ERROR:
+        return
+    fit = fitting_rate(traj, smap, rate, speed_scale, math.floor(max_rate(smap)))
+    where = (
+        f"{traj.source}: played at {rate:g} Hz the path is {err:.3f} rad from the file at "
+        f"{smap.label(smap.channels[j].id)}, {_where(traj, k).split(': ', 1)[1]}, above the "
+        f"{MAX_RESAMPLE_ERROR:g} rad allowed (schedule.MAX_RESAMPLE_ERROR)"
+    )
+    if fit is None:
+        hint = "no rate the bus carries fits: play it slower (--speed-scale)"
+    elif asked:
+        hint = f"it fits at --rate {fit:g}"
+    else:
+        hint = (
+            f"it fits at --rate {fit:g} (above the rate the bus sustains the servos are read "
+            "in turn; or lower the servos' return delay for a faster default: stance robot "
+            "return-delay --us 0)"
+        )
+    error = OptionError if asked else HardwareError
+    raise error(f"{where}; {hint}; nothing was moved")
+
+
+def plan(
+    traj: JointTrajectory,
+    smap: ServoMap,
+    rate: float,
+    speed_scale: float,
+    asked: bool | None = None,
+) -> Schedule:
+    """Resample the file at ``rate`` on the wall clock (linear interpolation, no extrapolation).
+
+    Refused (:func:`check_resampling`) where the played path leaves the file's by more than
+    ``MAX_RESAMPLE_ERROR``; ``asked``: the rate is ``--rate`` (exit 2), False: the bus's
+    (exit 1), None: not said (exit 1, a message that fits both).
+    """
+    check_resampling(traj, smap, rate, speed_scale, asked)
+    t, q = _resample(traj, smap, rate, speed_scale)
     return Schedule(t, q, smap.goal_ticks(q), speed_units(q, smap, rate), rate)
 
 
