@@ -169,3 +169,111 @@ def test_the_resampling_refusal_says_whose_rate_it_was(write_trajectory, desc, s
     with pytest.raises(HardwareError, match=r"played at 2 Hz .* the bus sustains"):
         plan(traj, smap, 2.0, 1.0, asked=False)
     assert len(plan(traj, smap, 50.0, 1.0, asked=True).t) == 76
+
+
+class Script:
+    """Standard input for teach/calibrate: before each line, ``before(i)`` may act on the bus."""
+
+    def __init__(self, lines: list[str], before=None):
+        self.lines, self.before, self.i = list(lines), before, 0
+
+    def readline(self) -> str:
+        if self.before is not None:
+            self.before(self.i)
+        self.i += 1
+        return self.lines.pop(0) + "\n" if self.lines else ""
+
+
+@pytest.mark.parametrize(
+    ("inject", "match"),
+    [
+        (("overheating", 13, 0.0), r"servo ID 13 \(r_knee\).*overheating"),
+        (("load", 13, 0.95), r"servo ID 13 \(r_knee\) carries 95% of full torque for 3 reads"),
+    ],
+)
+def test_teach_watches_while_it_holds_and_stops_on_a_fault(
+    capsys, emulator, monkeypatch, tmp_path, smap, inject, match
+) -> None:
+    import sys
+
+    kind, sid, value = inject
+
+    def before(i: int) -> None:
+        if i == 1:  # after "hold": the knee overheats or is pushed while it holds
+            emulator.inject(kind, sid, value=value)
+
+    lines = ["hold", "show", "show", "show", "save late", "done"]
+    monkeypatch.setattr(sys, "stdin", Script(lines, before))
+    poses = tmp_path / "p.toml"
+    rc = main(["robot", "teach", "--port", emulator.port, "--poses", str(poses)])
+    out, err = capsys.readouterr()
+    assert rc == 1 and len(err.strip().splitlines()) == 1, err
+    assert re.search(r"teach stopped: .*" + match, err), err
+    assert "torque off on servo ID 13 (r_knee), the other servos hold" in err
+    assert not poses.exists() and "saved" not in out  # nothing after the fault was done
+    assert emulator.table(13)[24] == 0
+    assert all(emulator.table(i)[24] == 1 for i in smap.ids if i != 13)
+
+
+def test_calibrate_runs_the_health_check_first(capsys, emulator, monkeypatch, tmp_path) -> None:
+    import sys
+
+    emulator.set(11, "temperature_limit", 150)
+    monkeypatch.setattr(sys, "stdin", Script(["", "", ""]))
+    out = tmp_path / "servos.toml"
+    rc = main(["robot", "calibrate", "--port", emulator.port, "--out", str(out)])
+    _, err = capsys.readouterr()
+    assert rc == 1 and "servo ID 11 (r_hip_pitch): Temperature Limit (11) is 150" in err
+    assert not out.exists() and set(emulator.status()["packets"]) == {"READ"}
+
+
+@pytest.mark.parametrize("lines", [[], [""], ["", ""]])
+def test_calibrate_whose_input_ends_writes_nothing(
+    capsys, emulator, monkeypatch, tmp_path, lines
+) -> None:
+    import sys
+
+    monkeypatch.setattr(sys, "stdin", Script(lines))
+    out = tmp_path / "servos.toml"
+    rc = main(["robot", "calibrate", "--port", emulator.port, "--out", str(out),
+               "--joints", "r_knee,r_hip_roll"])  # fmt: skip
+    _, err = capsys.readouterr()
+    assert rc == 1 and len(err.strip().splitlines()) == 1, err
+    assert re.search(r"calibrate: input ended .*nothing written, torque is off", err), err
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_teach_watches_while_it_waits_for_a_command(capsys, emulator, monkeypatch, tmp_path):
+    import os
+    import sys
+    import threading
+
+    r, w = os.pipe()
+    reader, writer = os.fdopen(r, "r"), os.fdopen(w, "w")
+    writer.write("hold\n")
+    writer.flush()
+
+    ended = threading.Event()
+
+    def later() -> None:
+        time.sleep(0.3)
+        emulator.inject("load", 13, value=0.95)  # pushed while nobody types
+        ended.wait(4.0)
+        try:
+            writer.write("done\n")  # a teach that does not watch ends here, exit 0
+            writer.close()
+        except (OSError, ValueError):
+            pass
+
+    thread = threading.Thread(target=later, daemon=True)
+    thread.start()
+    monkeypatch.setattr(sys, "stdin", reader)
+    start = time.monotonic()
+    rc = main(["robot", "teach", "--port", emulator.port, "--poses", str(tmp_path / "p.toml")])
+    elapsed = time.monotonic() - start
+    _, err = capsys.readouterr()
+    ended.set()
+    thread.join()
+    assert rc == 1 and "teach stopped: servo ID 13 (r_knee) carries 95% of full torque" in err
+    assert elapsed < 3.0  # found while waiting: 3 reads at 0.2 s after the push
+    reader.close()

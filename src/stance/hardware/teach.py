@@ -14,53 +14,117 @@ standard input (a terminal or a script)::
 Holding never moves a joint (unless it was moved by hand beyond the robot
 file's limits: it then returns to them slowly): each servo's goal is set to
 where it is, with a slow Moving Speed, before its torque goes on. The health
-check runs first (a servo in wheel mode would spin when held). Every ``save`` rewrites the pose
+check runs first (a servo in wheel mode would spin when held). While it waits for a command,
+and after each one, every servo is watched (``watch.Watcher``, reads 32..43 every
+``HOLD_WATCH_PERIOD``): an error bit, a reset or lost torque, or a load, temperature or
+supply past its bound for 3 reads stops the teach in one line (exit 1) with that servo's
+torque off and the others holding (release: ``stance robot relax``). Every ``save`` rewrites the pose
 file at once (merged with the poses it had; a saved pose replaces one of the
 same name), so an interruption loses nothing. ``stance robot goto NAME``
 plays a pose back.
 
 ``stance robot calibrate --port P --out FRAGMENT.toml`` is a guided check of the
-robot file's ``[servos]`` table, torque off throughout: first the whole robot in
+robot file's ``[servos]`` table, torque off throughout, after the health check: first the
+whole robot in
 its zero pose (q = 0 of the joint table) gives every zero tick; then each
 joint moved by hand in its positive direction (described from the joint
 table: which way the far end of the limb goes by the right-hand rule about
 the joint's axis) gives its sign, measured rather than inferred from
 left/right symmetry. The fragment lists the measured zero and sign of each
-joint beside the robot file's, for the owner to paste in.
+joint beside the robot file's, for the owner to paste in. Input that ends before the
+last joint writes nothing (exit 1): a fragment of a calibration never finished is not one.
 """
 
 from __future__ import annotations
 
 import argparse
+import select
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from stance.errors import HardwareError, OptionError
+from stance.hardware import budget as bb
 from stance.hardware import protocol as p
 from stance.hardware import session
-from stance.hardware.bus import Bus
+from stance.hardware.bus import Bus, ServoFault
 from stance.hardware.commands import present_pose
-from stance.hardware.health import health_check, read_tables
+from stance.hardware.health import health_check
 from stance.hardware.options import check_output_file
 from stance.hardware.poses import NAME, Pose, load_poses, write_poses
 from stance.hardware.servo_map import ServoMap
-from stance.model.description import RobotDescription
+from stance.hardware.watch import Sample, Watcher
+from stance.model.description import RobotDescription, ServoSafety
 from stance.output_files import replacing
 
 HOLD_SPEED = 0.3  # [rad/s] Moving Speed while holding a taught pose (a stale read moves slowly)
+HOLD_WATCH_PERIOD = 0.2  # [s] every servo is read this often while teach waits (5 Hz)
 MIN_CALIBRATION_MOVE = 0.17  # [rad] (10 deg) a sign test moves at least this much
 TRIES = 3
 DIRECTIONS = {0: ("forward", "backward"), 1: ("to the robot's left", "to the robot's right"),
               2: ("up", "down")}  # fmt: skip
 
 
-def ask(prompt: str) -> str | None:
-    """One line from standard input (None at its end)."""
+def ask(prompt: str, watch: HoldWatch | None = None) -> str | None:
+    """One line from standard input (None at its end); with ``watch``, the servos are
+    watched before it and every ``HOLD_WATCH_PERIOD`` while it waits (a stream that cannot
+    be waited on, a test's, is watched once a line)."""
     print(prompt, flush=True)
+    if watch is not None:
+        watch.once()
+        try:
+            fd = sys.stdin.fileno()
+        except (AttributeError, OSError, ValueError):
+            fd = None
+        while fd is not None and not select.select([fd], [], [], HOLD_WATCH_PERIOD)[0]:
+            watch.once()
     line = sys.stdin.readline()
     return line.strip() if line else None
+
+
+class HoldWatch:
+    """The watch of a teach session: every servo read (32..43), bounds as in a play, no
+    tracking (a free joint is moved by hand). A fault turns that servo's torque off, leaves
+    the others holding, and ends the session in one line (exit 1)."""
+
+    def __init__(self, bus: Bus, smap: ServoMap, safety: ServoSafety):
+        cost = bb.read_time(smap, p.WATCH_LENGTH, bus.return_delay, bus.info.latency or 0.0)
+        plan = bb.watch_plan(smap, 1.0 / HOLD_WATCH_PERIOD, cost, measured=False)
+        self.bus, self.smap = bus, smap
+        self.watcher = Watcher(bus, smap, safety, plan)
+        self.reads = 0
+
+    def held(self, speeds: dict[int, int]) -> None:
+        """The Moving Speeds just sent (a servo that reads 0 later was reset)."""
+        self.watcher.note_goals(None, speeds)
+
+    def once(self) -> None:
+        samples: dict[int, Sample] = {}
+        try:
+            self.watcher.read(None, samples)
+        except ServoFault as exc:
+            self.stop(exc)
+        self.reads += 1
+
+    def stop(self, exc: ServoFault) -> None:
+        label = self.smap.label(exc.servo_id)
+        try:  # an alarm's error bit answers the WRITE too: read it back, bits aside
+            try:
+                self.bus.write(exc.servo_id, p.ADDR_TORQUE_ENABLE, bytes([0]))
+            except ServoFault as again:
+                if again.kind != "error":
+                    raise
+            off = self.bus.read_raw(exc.servo_id, p.ADDR_TORQUE_ENABLE, 1)[0][0] == 0
+        except HardwareError:
+            off = False
+        if off:
+            state = f"torque off on {label}, the other servos hold where they are"
+        else:
+            state = f"torque off could not be confirmed on {label}; the others hold"
+        raise HardwareError(
+            f"teach stopped: {exc}; {state} (release: stance robot relax)"
+        ) from None
 
 
 def subtree(desc: RobotDescription, joint: str) -> list[str]:
@@ -73,7 +137,7 @@ def limbs(desc: RobotDescription) -> list[str]:
     return [j.name for j in desc.joints if j.parent == desc.base]
 
 
-def hold(bus: Bus, smap: ServoMap, ids: list[int]) -> None:
+def hold(bus: Bus, smap: ServoMap, ids: list[int], watch: HoldWatch | None = None) -> None:
     """Torque on ``ids`` with the goal where each servo is, clipped into the robot file's
     limits (a joint moved by hand beyond them returns at ``HOLD_SPEED``; none is ever
     commanded outside them)."""
@@ -86,6 +150,8 @@ def hold(bus: Bus, smap: ServoMap, ids: list[int]) -> None:
     speed = int(smap.speed_units(np.array([HOLD_SPEED]))[0])
     bus.write_goals(goals, {i: speed for i in ids})
     bus.set_torque(ids, True)
+    if watch is not None:
+        watch.held({i: speed for i in ids})
 
 
 def teach_command(args: argparse.Namespace) -> int:
@@ -96,32 +162,51 @@ def teach_command(args: argparse.Namespace) -> int:
     ids = {c.joint: c.id for c in smap.channels}
     with session.open_bus(args, smap) as bus:
         health_check(bus, smap, desc.servo_safety).raise_if_unfit(bus.path)  # holding = torque on
+        watch = HoldWatch(bus, smap, desc.servo_safety)
         print(f"teach: limbs {', '.join(limbs(desc))}; commands: free JOINT|all, hold, "
               "save NAME, show, done")  # fmt: skip
-        saved = 0
-        while (line := ask("teach>")) is not None:
-            cmd, _, arg = line.partition(" ")
-            arg = arg.strip()
-            if cmd == "done":
-                break
-            if cmd == "free" and (arg == "all" or arg in ids):
-                limp = list(ids) if arg == "all" else [j for j in subtree(desc, arg) if j in ids]
-                hold(bus, smap, [ids[j] for j in ids if j not in limp])
-                bus.set_torque([ids[j] for j in limp], False)
-                print(f"torque off: {', '.join(limp)}")
-            elif cmd == "hold" and not arg:
-                hold(bus, smap, list(ids.values()))
-                print("holding every joint")
-            elif cmd == "show" and not arg:
-                for c, q in zip(smap.channels, present_pose(bus, smap), strict=True):
-                    print(f"{c.joint:<18} {q + 0.0:+.4f}")
-            elif cmd == "save" and NAME.fullmatch(arg):
-                saved += _save(bus, smap, arg, poses, out)
-            else:
-                print(f"not a command: {line!r} (free JOINT|all, hold, save NAME, show, done)")
-        hold(bus, smap, list(ids.values()))
+        try:
+            saved = _commands(bus, smap, desc, poses, out, watch)
+            hold(bus, smap, list(ids.values()), watch)
+            watch.once()
+        except ServoFault as exc:  # a command's own read or write: stopped as the watch does
+            watch.stop(exc)
     print(f"{saved} pose(s) saved in {out}; holding every joint (release: stance robot relax)")
     return 0
+
+
+def _commands(
+    bus: Bus,
+    smap: ServoMap,
+    desc: RobotDescription,
+    poses: dict[str, Pose],
+    out: Path,
+    watch: HoldWatch,
+) -> int:
+    """Run the commands until ``done`` or the end of input; the number of poses saved."""
+    ids = {c.joint: c.id for c in smap.channels}
+    saved = 0
+    while (line := ask("teach>", watch)) is not None:
+        cmd, _, arg = line.partition(" ")
+        arg = arg.strip()
+        if cmd == "done":
+            break
+        if cmd == "free" and (arg == "all" or arg in ids):
+            limp = list(ids) if arg == "all" else [j for j in subtree(desc, arg) if j in ids]
+            hold(bus, smap, [ids[j] for j in ids if j not in limp], watch)
+            bus.set_torque([ids[j] for j in limp], False)
+            print(f"torque off: {', '.join(limp)}")
+        elif cmd == "hold" and not arg:
+            hold(bus, smap, list(ids.values()), watch)
+            print("holding every joint")
+        elif cmd == "show" and not arg:
+            for c, q in zip(smap.channels, present_pose(bus, smap), strict=True):
+                print(f"{c.joint:<18} {q + 0.0:+.4f}")
+        elif cmd == "save" and NAME.fullmatch(arg):
+            saved += _save(bus, smap, arg, poses, out)
+        else:
+            print(f"not a command: {line!r} (free JOINT|all, hold, save NAME, show, done)")
+    return saved
 
 
 def _save(bus: Bus, smap: ServoMap, name: str, poses: dict[str, Pose], out: Path) -> int:
@@ -188,12 +273,15 @@ def calibrate_command(args: argparse.Namespace) -> int:
             f"--joints: {', '.join(bad)} not servo joints (valid: {', '.join(names)})"
         )
     with session.open_bus(args, smap) as bus:
-        read_tables(bus, smap)
+        health_check(bus, smap, desc.servo_safety).raise_if_unfit(bus.path)
         bus.broadcast_write(p.ADDR_TORQUE_ENABLE, bytes([0]))
         bus.set_torque(smap.ids, False)
         if ask("torque off. Put the robot in its zero pose (q = 0 of the joint table), "
                "then press Enter") is None:  # fmt: skip
-            raise HardwareError("calibrate: input ended before the zero pose was taken")
+            raise HardwareError(
+                "calibrate: input ended before the zero pose was taken; nothing written, "
+                "torque is off on every servo"
+            )
         zero = bus.read_positions(smap.ids)
         found: dict[str, tuple[int, int | None]] = {}
         for j in joints:
@@ -217,7 +305,12 @@ def _sign(
     for _ in range(TRIES):
         line = ask(f"{joint} (ID {sid}): move it about 20 deg in its positive direction "
                    f"({positive_motion(desc, joint)}), hold it, press Enter (s: skip)")  # fmt: skip
-        if line is None or line == "s":
+        if line is None:
+            raise HardwareError(
+                f"calibrate: input ended at {joint} (ID {sid}) before its sign was taken; "
+                "nothing written, torque is off on every servo"
+            )
+        if line == "s":
             return None
         delta = bus.read_positions([sid])[sid] - zero
         if abs(delta) >= need:
