@@ -213,17 +213,15 @@ def test_a_servo_limp_before_the_motion_stops_it_at_the_settle(
     capsys, emulator, write_trajectory, tmp_path, smap, full_rate
 ) -> None:
     """Issue 17's first case: a limp knee (Torque Limit 0 after an alarm, or a broken lead)
-    used to play the whole motion; now the motion does not start."""
+    used to play the whole motion; now the motion does not start: the ramp is watched."""
     emulator.set(13, "present_position", int(smap.to_ticks(np.eye(18)[3] * 0.3)[3]))  # r_knee
     emulator.inject("limp", 13)
     log = tmp_path / "log.csv"
     rc = main(["robot", "play", str(write_trajectory(rate=full_rate)), "--port", emulator.port,
                "--ramp-speed", "0.5", "--log", str(log)])  # fmt: skip
     _, err = capsys.readouterr()
-    assert rc == 1 and re.search(
-        r"settle: after 2 s servo ID 13 \(r_knee\) is still 0\.3\d* "
-        r"rad from the first row .*the motion was not started",
-        err,
+    assert rc == 1 and re.search(  # issue 24: seen during the ramp, not 2 s after it
+        r"servo ID 13 \(r_knee\) is 0\.\d+ rad from its goals for 3 reads", err
     ), err
     rows = check_log_holds_everything(log, emulator.goal_records())
     assert not [r for r in rows if r["phase"] == "play"]

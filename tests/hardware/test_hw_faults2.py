@@ -193,3 +193,73 @@ def test_an_unplugged_adapter_mid_play_is_one_line_and_a_log(
     assert summary["fault"]["kind"] == "port" and "port is gone" in summary["stop"]["note"]
     assert f"log: {log}" in out
     assert np.isfinite(summary["rows"])
+
+
+# ----------------------------------------------------------------------------- (5) ramp, hold
+
+
+def test_a_joint_limp_during_the_ramp_is_seen_during_the_ramp(
+    capsys, emulator, write_trajectory, tmp_path, smap, full_rate
+) -> None:
+    knee = int(smap.to_ticks(np.eye(18)[3] * 0.45)[3])  # r_knee 0.45 rad from row 0
+    emulator.set(13, "present_position", knee)
+    emulator.inject("limp", 13, after_goals=5)  # early in a ramp of 2.25 s
+    log = tmp_path / "log.csv"
+    rc = main(["robot", "play", str(write_trajectory(rate=full_rate)), "--port", emulator.port,
+               "--rate", str(full_rate), "--log", str(log)])  # fmt: skip
+    _, err = capsys.readouterr()
+    assert rc == 1
+    assert re.search(r"servo ID 13 \(r_knee\) is 0\.2\d* rad from its goals for 3 reads", err), err
+    summary = json.loads(log.with_suffix(".json").read_text())
+    assert summary["rows"] == 0  # the motion never started
+    (fault,) = emulator.faults()
+    last = max(r.t for r in emulator.goal_records())
+    assert last - fault["t"] < 1.5  # not the settle's 2 s after a whole ramp
+
+
+def test_a_joint_short_of_the_last_row_is_a_goal_tolerance_fault(
+    capsys, emulator, write_trajectory, tmp_path, full_rate
+) -> None:
+    """The knee goes limp near 0.12 rad on its way back to 0: under the tracking bound, over
+    the goal tolerance (FollowJointTrajectory's GOAL_TOLERANCE_VIOLATED)."""
+    at = BEFORE_PLAY + int(round(1.346 * full_rate))  # knee goal 1.2 sin^2 = 0.12 rad
+    emulator.inject("limp", 13, after_goals=at)
+    rc, log = _play(emulator, write_trajectory, tmp_path, full_rate)
+    _, err = capsys.readouterr()
+    assert rc == 1, err
+    assert re.search(
+        r"goal tolerance: after the hold of 1 s servo ID 13 \(r_knee\) is 0\.\d+ rad from the "
+        r"last row \(tolerance 0\.1 rad\)",
+        err,
+    ), err
+    summary = json.loads(log.with_suffix(".json").read_text())
+    assert summary["fault"]["kind"] == "goal" and summary["final_error"] > 0.1
+
+
+# ----------------------------------------------------------------------------- (4) end state
+
+
+def test_after_a_fault_the_faulted_servo_is_torque_off_and_the_others_watched_then_relaxed(
+    capsys, emulator, write_trajectory, tmp_path, smap, full_rate
+) -> None:
+    import csv
+
+    from stance.hardware.player import FAULT_HOLD
+
+    emulator.inject("overload", 15, after_goals=BEFORE_PLAY + 10)
+    rc, log = _play(emulator, write_trajectory, tmp_path, full_rate)
+    out, err = capsys.readouterr()
+    assert rc == 1 and "reports overload" in err
+    assert "torque off at once on ID 15, torque off" in out
+    summary = json.loads(log.with_suffix(".json").read_text())
+    assert summary["stop"]["torque_off"] == [15] and summary["stop"]["relaxed"]
+    assert [emulator.table(i)[p.ADDR_TORQUE_ENABLE] for i in smap.ids] == [0] * 18
+    with log.open() as fh:
+        rows = list(csv.DictReader(fh))
+    last_stop = max(k for k, r in enumerate(rows) if r["phase"] == "stop")
+    watched = [r for r in rows[last_stop + 1 :] if r["phase"] == "hold"]
+    assert watched and all(r["present_r_ankle_pitch"] == "" for r in watched)
+    assert all(r["present_l_ankle_pitch"] != "" for r in watched)  # the others, still read
+    span = float(watched[-1]["t"]) - float(watched[0]["t"])
+    assert FAULT_HOLD - 0.1 <= span <= FAULT_HOLD + 0.3
+    assert rows[-1]["phase"] == "relax"

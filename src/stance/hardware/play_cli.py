@@ -121,7 +121,11 @@ def _print_stop(report: PlayReport | None) -> None:
     if report is None or report.stop is None:
         return
     st = report.stop
-    done = f"{st['rows']} stop row(s)" + (", torque off" if st.get("relaxed") else ", holding")
+    done = f"{st['rows']} stop row(s)"
+    off = st.get("torque_off")
+    if isinstance(off, list) and off:
+        done += f", torque off at once on ID {', '.join(str(i) for i in off)}"
+    done += ", torque off" if st.get("relaxed") else ", holding"
     print(f"stopped after {report.rows} rows: {st['policy']}: {done}. {st.get('note', '')}".strip())
 
 

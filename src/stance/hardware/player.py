@@ -57,6 +57,7 @@ from stance.hardware.schedule import (
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.stop import (
     HOLD_DECEL,
+    STOP_SIGNALS,
     Interrupted,
     SignalFlag,
     StopPolicy,
@@ -71,6 +72,8 @@ __all__ = ["PlayOptions", "PlayReport", "Player", "check_trajectory", "play"]
 
 SPIN = 0.002  # [s] the last part of a wait is spent spinning, not sleeping
 START_DISTANCE = 0.5  # [rad] farther from the first row needs --force
+FAULT_HOLD = 1.0  # [s] after a fault, the others hold this long, watched, then torque off
+GOAL_TOLERANCE = 0.1  # [rad] a joint farther from the last row after the hold is a fault
 SIGNAL_NAMES = {"SIGINT": "Ctrl-C"}
 
 
@@ -82,6 +85,7 @@ class PlayOptions:
     settle_timeout: float = 2.0  # [s] wait at most this long for the servos to reach row 0
     settle_tolerance: float = 0.05  # [rad]
     hold_timeout: float = 1.0  # [s] after the last row, wait this long for the servos
+    goal_tolerance: float = GOAL_TOLERANCE  # [rad] after the hold, else a fault
     max_late: float = 0.25  # [s] a cycle later than this is a fault
     dry_run: bool = False
     start_distance: float | None = START_DISTANCE  # [rad] None: no limit (--force, goto)
@@ -246,6 +250,8 @@ class Player:
         self.moved = True
         self.log.row(time.monotonic(), "start", 0, 0.0, start)
         self.bus.set_torque(smap.ids, True)
+        clipped = np.clip(q_now, smap.lower, smap.upper)  # a pose outside starts that far off
+        self.watcher.reset_tracking(True, np.abs(q_now - clipped))  # watched from the ramp on
         self.stream(ramp, "ramp", time.monotonic())
         err, j = self.wait_near(sched.q[0], self.opt.settle_timeout, "settle")
         if err > self.opt.settle_tolerance:
@@ -261,9 +267,17 @@ class Player:
         self.log.t0 = self.report.t0 = t0
         self.watcher.reset_tracking(True)
         self.stream(sched, "play", t0)
-        self.watcher.reset_tracking(False)
-        err, _ = self.wait_near(sched.q[-1], self.opt.hold_timeout, "hold")
+        err, j = self.wait_near(sched.q[-1], self.opt.hold_timeout, "hold")  # still tracked
         self.report.final_error = err
+        if err > self.opt.goal_tolerance:
+            sid = smap.channels[j].id
+            raise ServoFault(
+                sid,
+                "goal",
+                f"goal tolerance: after the hold of {self.opt.hold_timeout:g} s "
+                f"{smap.label(sid)} is {err:.3f} rad from the last row (tolerance "
+                f"{self.opt.goal_tolerance:g} rad): limp, blocked or stopped short",
+            )
         return self.report
 
     # ------------------------------------------------------------------ stopping
@@ -296,16 +310,45 @@ class Player:
                 except ServoFault as exc:
                     self.faulted.add(exc.servo_id)
                 info["rows"] = k + 1
-            if pol.relax_after is not None:
+            if reason not in STOP_SIGNALS:  # a fault: the safe end state of a fault
+                self.fault_end(info, pol.relax_after)
+            elif pol.relax_after is not None:
                 end = time.monotonic() + pol.relax_after
                 while time.monotonic() < end and not self.flag.abandon:
                     time.sleep(min(0.02, max(0.0, end - time.monotonic())))
                 if not self.flag.abandon:
-                    self.bus.broadcast_write(p.ADDR_TORQUE_ENABLE, bytes([0]))
-                    self.log.row(time.monotonic(), "relax", -1, 0.0, None)
-                    info["relaxed"] = True
+                    self.relax(info)
         except HardwareError as exc:  # the bus itself failed: nothing more can be sent
             info["note"] = f"stop incomplete: {exc}"
+
+    def relax(self, info: dict[str, Any]) -> None:
+        """Torque off on every servo (broadcast), logged."""
+        assert self.log is not None
+        self.bus.broadcast_write(p.ADDR_TORQUE_ENABLE, bytes([0]))
+        self.log.row(time.monotonic(), "relax", -1, 0.0, None)
+        info["relaxed"] = True
+
+    def fault_end(self, info: dict[str, Any], hold: float | None) -> None:
+        """After a fault: the faulted servos torque off at once; the others hold, watched,
+        for ``hold`` seconds (``FAULT_HOLD`` by default), then torque off on every servo.
+        A second fault in that time, or a second signal, relaxes every servo at once."""
+        assert self.watcher is not None and self.log is not None
+        if self.faulted:  # no reply needed: a silent servo must not stall the rest
+            self.bus.sync_write(p.ADDR_TORQUE_ENABLE, {i: b"\x00" for i in self.faulted})
+            info["torque_off"] = sorted(self.faulted)
+        end = time.monotonic() + (FAULT_HOLD if hold is None else hold)
+        while time.monotonic() < end and not self.flag.abandon:
+            samples: dict[int, Sample] = {}
+            try:
+                self.watcher.read(None, samples, frozenset(self.faulted))
+            except ServoFault as exc:
+                info["second_fault"] = str(exc)
+                break
+            finally:
+                self.log.row(time.monotonic(), "hold", -1, 0.0, None)
+                self.log.read_back(samples)
+            time.sleep(min(0.02, max(0.0, end - time.monotonic())))
+        self.relax(info)
 
     def finish(self) -> PlayReport:
         """Moving Speed back to what each servo had; the timing statistics."""

@@ -90,7 +90,8 @@ class Watcher:
         self.goals: deque[np.ndarray] = deque(maxlen=window)  # recent goals [rad], (m,) each
         self.index = {c.id: j for j, c in enumerate(smap.channels)}
         self.counts: dict[tuple[int, str], int] = {}
-        self.tracking = False  # checked only while the motion itself plays
+        self.tracking = False  # checked from the ramp to the end of the hold
+        self.allowance = np.zeros(len(smap.channels))  # [rad] added to the bound (ramp)
         self.retried: list[str] = []  # the replies that needed their retry
         self.speeds: dict[int, int] = {}  # the last Moving Speed sent to each servo
 
@@ -100,8 +101,11 @@ class Watcher:
             self.goals.append(np.asarray(q, dtype=float))
         self.speeds.update(speeds or {})
 
-    def reset_tracking(self, on: bool) -> None:
+    def reset_tracking(self, on: bool, allowance: np.ndarray | None = None) -> None:
+        """Tracking on or off, the recent goals forgotten; ``allowance`` [rad] per joint is
+        added to the bound (a ramp from a pose outside the limits starts that far off)."""
         self.tracking = on
+        self.allowance = np.zeros(len(self.smap.channels)) if allowance is None else allowance
         self.goals.clear()
         self.counts = {k: v for k, v in self.counts.items() if k[1] != "tracking"}
 
@@ -202,6 +206,7 @@ class Watcher:
                 "blocked or overloaded",
             )
         err = self.tracking_error(s.id, s.position) if self.tracking else 0.0
+        err -= float(self.allowance[self.index[s.id]])
         if self._count(s.id, "tracking", err > sf.tracking_bound):
             raise WatchFault(
                 s.id,
