@@ -63,7 +63,7 @@ import numpy as np
 
 from stance.errors import MotionFileError, OptionError
 from stance.hardware import session
-from stance.hardware.options import check_output_file
+from stance.hardware.options import check_motion_duration, check_output_file
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.trajectory_file import (
     JointTrajectory,
@@ -408,6 +408,7 @@ def mtn_command(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
         raise OptionError(f"--rate {args.rate:g}: valid: [1, 1000] rows a second")
     pages = page_sequence(mf, start, args.chain)
+    check_motion_duration(duration(pages), args.max_duration, f"mtn import {args.file}")
     _check_rows(pages, args.rate, args.file)
     t, q = to_trajectory(mf, pages, smap, args.rate)
     with atomic_file(out, "--out", overwrite=True) as tmp:  # checked above; no .tmp left
