@@ -167,6 +167,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="replace an existing file that stance did not write (never an input)",
     )
     mtn.add_argument("--rate", type=float, default=100.0, help="import: CSV rows a second")
+    mtn.add_argument("--max-duration", type=float, default=None,
+                     help="import: [s] the longest motion imported (default 600)")  # fmt: skip
     mtn.add_argument("--step-time", type=float, default=0.2, help="export: seconds per step")
 
     delay = command(

@@ -31,6 +31,8 @@ MIN_RAMP_SPEED = 0.05  # [rad/s]
 MAX_SPEED_SCALE = 100.0  # play at most 100 x faster than the file (the speed check decides)
 MAX_REPLY_TIMEOUT_MS = 1000.0  # [ms]
 MAX_LATE_MS = 10_000.0  # [ms]
+MAX_IMPORT_DURATION = 600.0  # [s] an imported motion plays at most this long without --max-duration
+MAX_IMPORT_DURATION_CAP = 86_400.0  # [s] --max-duration itself: at most a day
 
 
 def number(
@@ -71,6 +73,21 @@ def check_rate(value: float | None, smap: ServoMap) -> float | None:
             f"{1e3 / max_rate(smap):.2f} ms); valid: [{MIN_RATE:g}, {top}] Hz"
         )
     return number(value, "--rate", MIN_RATE, top, "Hz")
+
+
+def check_motion_duration(seconds: float, cap: float | None, what: str) -> None:
+    """A motion of ``seconds`` within ``--max-duration`` (default ``MAX_IMPORT_DURATION``)."""
+    if cap is None:
+        cap = MAX_IMPORT_DURATION
+    else:
+        number(cap, "--max-duration", 0.0, MAX_IMPORT_DURATION_CAP, "s", lo_open=True)
+    if not seconds <= cap:
+        raise OptionError(
+            f"{what}: the pages play {seconds:.6g} s, above the {cap:g} s allowed "
+            f"(--max-duration, default {MAX_IMPORT_DURATION:g} s: a RoboPlus motion lasts "
+            f"seconds; valid: fewer pages or repeats, or --max-duration {math.ceil(seconds)} "
+            "to import it anyway)"
+        )
 
 
 def check_speed_scale(value: float) -> float:
