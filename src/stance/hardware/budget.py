@@ -42,6 +42,7 @@ MAX_PLAY_ROWS = 200_000  # rows of one play: 66 min at 50 Hz, 200 s at 1 kHz
 FACTORY_RETURN_DELAY = 500e-6  # [s] AX-12A default (250 x 2 us), assumed before it is read
 ASSUMED_LATENCY = 0.001  # [s] a USB adapter with its latency timer at 1 ms (port unknown)
 MEASURE_ROUNDS = 3  # rounds of watch reads of every servo timed before the rate is chosen
+WATCH_READS = 3  # = watch.WATCH_CYCLES, reads past a bound to a fault (watch imports this module)
 
 
 def write_time(smap: ServoMap) -> float:
@@ -217,12 +218,10 @@ def choose_rate(
 
 def watch_warning(plan: WatchPlan, full_rate: float) -> str:
     """The line that says how slowly each servo is watched when the reads rotate."""
-    from stance.hardware.watch import WATCH_CYCLES  # watch imports this module
-
     each = plan.rate / plan.every
     return (
         f"warning: at {plan.rate:g} Hz the bus reads {plan.per_cycle} of {plan.servos} servos "
         f"a cycle: each servo is watched at {each:.1f} Hz (every {plan.every} cycles), so a "
-        f"fault is found up to {WATCH_CYCLES / each:.2f} s late ({WATCH_CYCLES} reads); every "
+        f"fault is found up to {WATCH_READS / each:.2f} s late ({WATCH_READS} reads); every "
         f"servo is read every cycle at up to {full_rate:g} Hz"
     )
