@@ -263,3 +263,21 @@ def test_after_a_fault_the_faulted_servo_is_torque_off_and_the_others_watched_th
     span = float(watched[-1]["t"]) - float(watched[0]["t"])
     assert FAULT_HOLD - 0.1 <= span <= FAULT_HOLD + 0.3
     assert rows[-1]["phase"] == "relax"
+
+
+# ----------------------------------------------------------------------------- (7) the lock
+
+
+def test_a_second_program_on_the_port_is_refused_naming_the_first(capsys, emulator) -> None:
+    import os
+
+    with Bus(emulator.port) as holder:
+        before = emulator.status()["packets"]
+        rc = main(["robot", "pose", "--port", emulator.port])
+        _, err = capsys.readouterr()
+        assert rc == 1 and len(err.strip().splitlines()) == 1, err
+        assert re.search(rf"in use by another program \(pid {os.getpid()}: .*\); one program", err)
+        assert emulator.status()["packets"] == before  # not a byte from the second one
+        assert holder.ping(1) is not None
+    with Bus(emulator.port) as again:  # released on close
+        assert again.ping(1) is not None

@@ -20,6 +20,7 @@ SDK's way). The SDK is not thread-safe: use one :class:`Bus` from one thread.
 
 from __future__ import annotations
 
+import fcntl
 import os
 import re
 import select
@@ -55,6 +56,24 @@ class ServoFault(HardwareError):
 class PortGone(HardwareError):
     """The serial device itself failed (unplugged adapter, lost power): nothing more can be
     sent or read."""
+
+
+class PortBusy(HardwareError):
+    """Another program holds the port (its exclusive lock)."""
+
+
+def port_users(device: str) -> str:
+    """The processes that have ``device`` open, as 'pid N: command', from /proc (Linux)."""
+    found = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            if not any(os.readlink(fd) == device for fd in (entry / "fd").iterdir()):
+                continue
+            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
+        except OSError:
+            continue
+        found.append(f"pid {entry.name}: {cmd[:80]}" if cmd else f"pid {entry.name}")
+    return "; ".join(found) or "its pid is not known"
 
 
 def _strerror(exc: BaseException) -> str:
@@ -198,6 +217,8 @@ class Bus:
         (:class:`PortError`, exit 2); a port that exists but cannot be opened
         (busy, permissions, I/O) is a failed run (:class:`HardwareError`).
         """
+        if self.port is not None:  # open already (``with session.open_bus(...)``)
+            return self
         check_port_path(self.path)
         if self.baudrate not in p.SDK_BAUDRATES:
             raise PortError(
@@ -210,9 +231,15 @@ class Bus:
         try:
             ok = port.openPort()
         except Exception as exc:  # serial.SerialException, OSError
+            if getattr(exc, "errno", None) == 16:  # EBUSY: another program set TIOCEXCL
+                raise PortBusy(
+                    f"port {self.path}: in use by another program "
+                    f"({port_users(self.info.device)}); one program drives a bus at a time"
+                ) from None
             raise HardwareError(f"port {self.path}: cannot open it ({exc})") from None
         if not ok:
             raise HardwareError(f"port {self.path}: could not set {self.baudrate} bit/s")
+        self._lock(port)
         self.port = port
         self._set_wait()
         warning = latency_warning(self.info)
@@ -220,8 +247,29 @@ class Bus:
             self.warnings.append(warning)
         return self
 
+    def _lock(self, port: _Port) -> None:
+        """One program drives a bus: an exclusive ``flock`` on the device (what pyserial's
+        ``exclusive=True`` takes), then TIOCEXCL (other opens fail with EBUSY, but root's)."""
+        fd = port.ser.fileno()
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            port.closePort()
+            raise PortBusy(
+                f"port {self.path}: in use by another program ({port_users(self.info.device)}); "
+                "one program drives a bus at a time: wait for it to end or stop it"
+            ) from None
+        try:
+            fcntl.ioctl(fd, termios.TIOCEXCL)
+        except OSError:  # not a tty: the lock alone
+            pass
+
     def close(self) -> None:
         if self.port is not None and self.port.is_open:
+            try:
+                fcntl.ioctl(self.port.ser.fileno(), termios.TIOCNXCL)
+            except (OSError, ValueError):
+                pass
             try:
                 self.port.closePort()
             except (OSError, termios.error):  # the device is gone already
