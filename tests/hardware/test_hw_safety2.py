@@ -277,3 +277,42 @@ def test_teach_watches_while_it_waits_for_a_command(capsys, emulator, monkeypatc
     assert rc == 1 and "teach stopped: servo ID 13 (r_knee) carries 95% of full torque" in err
     assert elapsed < 3.0  # found while waiting: 3 reads at 0.2 s after the push
     reader.close()
+
+
+def test_mtn_import_has_a_duration_cap(capsys, tmp_path) -> None:
+    fixture = Path(__file__).parent / "data" / "two_pages.mtn"
+    long = tmp_path / "long.mtn"  # page 2 repeated 10 times at Speed Rate 0.01: 20 min
+    long.write_bytes(
+        fixture.read_bytes().replace(b"play_param=0 1 1 1.0 32", b"play_param=0 1 10 0.01 32")
+    )
+    out = tmp_path / "long.csv"
+    args = ["robot", "mtn", "import", str(long), "--page", "2", "--out", str(out), "--rate", "1"]
+    rc = main(args)
+    _, err = capsys.readouterr()
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    m = re.search(r"the pages play ([\d.]+) s, above the 600 s allowed \(--max-duration.*"
+                  r"or --max-duration (\d+) to import it anyway", err)  # fmt: skip
+    assert m and 600 < float(m.group(1)) <= 86400 and not out.exists(), err
+    assert main([*args, "--max-duration", m.group(2)]) == 0 and out.exists()
+    capsys.readouterr()
+    assert main([*args, "--max-duration", "nan"]) == 2
+    assert "--max-duration nan: valid: (0, 86400] s" in capsys.readouterr().err
+
+
+def test_the_docs_give_the_speed_scale_the_program_asks_for(capsys, tmp_path) -> None:
+    root = Path(__file__).parents[2]
+    run = tmp_path / "paper"
+    assert main(["simulate", "paper", "--out", str(run), "--no-figures", "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["robot", "play", str(run / "joint_trajectory.csv"), "--dry-run"]) == 2
+    m = re.search(r"the whole file fits at --speed-scale ([\d.]+)", capsys.readouterr().err)
+    assert m
+    for doc in ("docs/hardware.md", "README.md"):
+        said = re.findall(r"--speed-scale (0\.8\d+)", (root / doc).read_text())
+        assert said and set(said) == {m.group(1)}, (doc, said, m.group(1))
+
+
+def test_the_budget_counts_the_watchs_reads() -> None:
+    from stance.hardware.watch import WATCH_CYCLES
+
+    assert bb.WATCH_READS == WATCH_CYCLES
