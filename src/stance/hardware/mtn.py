@@ -408,8 +408,8 @@ def mtn_command(args: argparse.Namespace) -> int:
     if not (math.isfinite(args.rate) and 1.0 <= args.rate <= 1000.0):
         raise OptionError(f"--rate {args.rate:g}: valid: [1, 1000] rows a second")
     pages = page_sequence(mf, start, args.chain)
-    check_motion_duration(duration(pages), args.max_duration, f"mtn import {args.file}")
     _check_rows(pages, args.rate, args.file)
+    check_motion_duration(duration(pages), args.max_duration, f"mtn import {args.file}")
     t, q = to_trajectory(mf, pages, smap, args.rate)
     with atomic_file(out, "--out", overwrite=True) as tmp:  # checked above; no .tmp left
         write_joint_trajectory(tmp, t, q, smap.joint_names)
