@@ -281,3 +281,71 @@ def test_a_second_program_on_the_port_is_refused_naming_the_first(capsys, emulat
         assert holder.ping(1) is not None
     with Bus(emulator.port) as again:  # released on close
         assert again.ping(1) is not None
+
+
+# ----------------------------------------------------------------------------- (12) causes
+
+
+@pytest.mark.parametrize(
+    ("faults", "match"),
+    [
+        ([("wrong_id", 9, 0.0, 0.0)], r"servo ID 9 \(r_hip_roll\) did not answer READ 32\+12: "
+         r"a status packet from ID 10 came instead \(two servos with one ID"),
+        ([("garble", 8, 0.0, 2.0)], r"servo ID 8 \(l_hip_yaw\) received a corrupted instruction "
+         r"\(READ 32\+12; it answered with the checksum error bit\), twice in a row"),
+        ([("delay", 9, 0.03, 0.0)], r"late \(> max 250 ms\); stopped: servo ID 9 \(r_hip_roll\) "
+         r"answers slowly \(\d+\.\d ms a READ"),
+        ([("drop", i, 0.0, 1.0) for i in range(1, 9)], r"late \(> max 250 ms\); stopped: 8 "
+         r"read\(s\) were retried \(lost or corrupt replies, each waits the reply timeout"),
+    ],
+)  # fmt: skip
+def test_each_message_names_its_cause(
+    capsys, emulator, write_trajectory, tmp_path, full_rate, faults, match
+) -> None:
+    for kind, sid, delay, value in faults:
+        emulator.inject(kind, sid, after_goals=BEFORE_PLAY + 10, delay=delay, value=value)
+    rc, log = _play(emulator, write_trajectory, tmp_path, full_rate)
+    _, err = capsys.readouterr()
+    assert rc == 1 and len(err.strip().splitlines()) == 1, err
+    assert re.search(match, err), err
+
+
+def test_one_corrupted_instruction_is_retried_as_the_docs_say(
+    capsys, emulator, write_trajectory, tmp_path, full_rate
+) -> None:
+    emulator.inject("garble", 8, after_goals=BEFORE_PLAY + 10, value=1)
+    rc, log = _play(emulator, write_trajectory, tmp_path, full_rate)
+    _, err = capsys.readouterr()
+    assert rc == 0, err
+    (retried,) = json.loads(log.with_suffix(".json").read_text())["retried_reads"]
+    assert "servo ID 8 (l_hip_yaw) received a corrupted instruction" in retried
+
+
+def test_a_suspended_process_is_named_as_the_cause(
+    emulator, write_trajectory, tmp_path, full_rate
+) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = write_trajectory(duration=3.0, rate=full_rate)
+    cmd = [sys.executable, "-m", "stance.cli", "robot", "play", str(path), "--port",
+           emulator.port, "--rate", str(full_rate), "--log", str(tmp_path / "log.csv")]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 20.0
+        while emulator.status()["goal_packets"] < BEFORE_PLAY + 10:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.01)
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.6)
+        proc.send_signal(signal.SIGCONT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 1, err
+    assert re.search(r"late \(> max 250 ms\); stopped: the process itself did not run for "
+                     r"\d+ ms between cycles \(suspended", err), err  # fmt: skip

@@ -36,6 +36,7 @@ from dynamixel_sdk import robotis_def as rd
 
 from stance.errors import HardwareError, PortError
 from stance.hardware import protocol as p
+from stance.hardware.port_lock import PortBusy, PortGone, lock_port, port_users, strerror
 
 USB_MARGIN = 0.002  # [s] reply timeout margin on a USB adapter
 PTY_MARGIN = 0.050  # [s] on a pseudo-terminal (emulator; VM scheduling)
@@ -51,36 +52,6 @@ class ServoFault(HardwareError):
         self.servo_id = servo_id
         self.kind = kind  # "silent", "corrupt", "error"
         self.error = error  # status error bits, for kind "error"
-
-
-class PortGone(HardwareError):
-    """The serial device itself failed (unplugged adapter, lost power): nothing more can be
-    sent or read."""
-
-
-class PortBusy(HardwareError):
-    """Another program holds the port (its exclusive lock)."""
-
-
-def port_users(device: str) -> str:
-    """The processes that have ``device`` open, as 'pid N: command', from /proc (Linux)."""
-    found = []
-    for entry in Path("/proc").glob("[0-9]*"):
-        try:
-            if not any(os.readlink(fd) == device for fd in (entry / "fd").iterdir()):
-                continue
-            cmd = (entry / "cmdline").read_bytes().replace(b"\0", b" ").decode().strip()
-        except OSError:
-            continue
-        found.append(f"pid {entry.name}: {cmd[:80]}" if cmd else f"pid {entry.name}")
-    return "; ".join(found) or "its pid is not known"
-
-
-def _strerror(exc: BaseException) -> str:
-    args = exc.args
-    if len(args) == 2 and isinstance(args[0], int):  # termios.error, OSError: (errno, text)
-        return f"{args[1]}, errno {args[0]}"
-    return str(exc) or type(exc).__name__
 
 
 def check_port_path(path: str) -> None:
@@ -153,14 +124,16 @@ class _Port(PortHandler):  # type: ignore[misc]
     wait_ms = 34.0  # fixed part of the reply timeout [ms]; set by Bus
     block = True
 
+    rx_seen = b""  # the bytes received since the last request (to name a wrong-ID reply)
+
     def readPort(self, length: int) -> bytes:  # noqa: N802
         data: bytes = self.ser.read(length)
-        if data or not self.block:
-            return data
-        left = (self.packet_timeout - self.getTimeSinceStart()) / 1000.0  # [s]
-        if left > 0:
-            select.select([self.ser.fileno()], [], [], left)
-        data = self.ser.read(length)
+        if not data and self.block:
+            left = (self.packet_timeout - self.getTimeSinceStart()) / 1000.0  # [s]
+            if left > 0:
+                select.select([self.ser.fileno()], [], [], left)
+            data = self.ser.read(length)
+        self.rx_seen = (self.rx_seen + data)[-256:]
         return data
 
     def getCurrentTime(self) -> float:  # noqa: N802  (SDK name) [ms]
@@ -169,6 +142,7 @@ class _Port(PortHandler):  # type: ignore[misc]
     def setPacketTimeout(self, packet_length: int) -> None:  # noqa: N802
         # packet_length: bytes of the expected reply; + 8 for the instruction itself
         self.packet_start_time = self.getCurrentTime()
+        self.rx_seen = b""
         self.packet_timeout = self.tx_time_per_byte * (packet_length + 8) + self.wait_ms
 
 
@@ -239,30 +213,13 @@ class Bus:
             raise HardwareError(f"port {self.path}: cannot open it ({exc})") from None
         if not ok:
             raise HardwareError(f"port {self.path}: could not set {self.baudrate} bit/s")
-        self._lock(port)
+        lock_port(port, self.path, self.info.device)
         self.port = port
         self._set_wait()
         warning = latency_warning(self.info)
         if warning:
             self.warnings.append(warning)
         return self
-
-    def _lock(self, port: _Port) -> None:
-        """One program drives a bus: an exclusive ``flock`` on the device (what pyserial's
-        ``exclusive=True`` takes), then TIOCEXCL (other opens fail with EBUSY, but root's)."""
-        fd = port.ser.fileno()
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            port.closePort()
-            raise PortBusy(
-                f"port {self.path}: in use by another program ({port_users(self.info.device)}); "
-                "one program drives a bus at a time: wait for it to end or stop it"
-            ) from None
-        try:
-            fcntl.ioctl(fd, termios.TIOCEXCL)
-        except OSError:  # not a tty: the lock alone
-            pass
 
     def close(self) -> None:
         if self.port is not None and self.port.is_open:
@@ -314,6 +271,14 @@ class Bus:
     def _comm(self, servo_id: int, result: int, what: str) -> None:
         if result == rd.COMM_SUCCESS:
             return
+        other = self._other_id(servo_id) if result == rd.COMM_RX_TIMEOUT else None
+        if other is not None:
+            raise ServoFault(
+                servo_id,
+                "wrong_id",
+                f"{self.label(servo_id)} did not answer {what}: a status packet from ID "
+                f"{other} came instead (two servos with one ID, or an ID that was changed)",
+            )
         if result == rd.COMM_RX_TIMEOUT:
             raise ServoFault(
                 servo_id,
@@ -329,6 +294,16 @@ class Bus:
                 "(bad checksum or truncated)",
             )
         raise HardwareError(f"port {self.path}: {what} failed ({self.ph.getTxRxResult(result)})")
+
+    def _other_id(self, servo_id: int) -> int | None:
+        """The ID of a status packet from another servo among the bytes of the last reply."""
+        seen = self.port.rx_seen if self.port is not None else b""
+        for k in range(len(seen) - 5):
+            if seen[k] == seen[k + 1] == 0xFF and seen[k + 2] not in (0xFF, servo_id):
+                body = seen[k + 2 : k + 4 + seen[k + 3]]
+                if len(body) == seen[k + 3] + 2 and p.checksum(body[:-1]) == body[-1]:
+                    return int(seen[k + 2])
+        return None
 
     def check_status(self, servo_id: int, error: int, what: str) -> None:
         if error:
@@ -347,7 +322,7 @@ class Bus:
             # serial.SerialException is an OSError; a tty whose adapter vanished fails
             # tcflush with termios.error (EIO), which is not one
             raise PortGone(
-                f"port {self.path}: the serial device failed ({_strerror(exc)}): "
+                f"port {self.path}: the serial device failed ({strerror(exc)}): "
                 "the USB adapter was unplugged or lost power"
             ) from None
         finally:

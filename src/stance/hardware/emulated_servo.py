@@ -96,6 +96,7 @@ class EmulatedServo:
         self.sag = 0.0  # [V/s] the supply reading falls this fast
         self.heat = 0.0  # [deg C/s] extra heating at full load
         self.reply_id: int | None = None  # status packets carry this ID instead of its own
+        self.garble = 0  # instructions to it still to arrive corrupted (-1: all)
         self.volts = motion.voltage / 10.0  # [V] the supply it measures
         self._sync_present()
 
@@ -306,6 +307,7 @@ class EmulatedServo:
         self.quiet_until = -1.0
         self.stuck = self.reply_id = None
         self.sag = self.heat = 0.0
+        self.garble = 0
 
     def take_reply(self) -> tuple[bool, bool]:
         """Whether the next status packet is (lost, corrupted); counts the faults down."""

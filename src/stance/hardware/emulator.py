@@ -34,7 +34,8 @@ What it does (the e-manual's behaviour unless marked *emulator choice*):
   tick ``value``, 0: where it is), ``sag`` (the supply reading falls ``value``
   V/s), ``heat`` (``value`` deg C/s more at full load), ``wrong_id`` (replies
   carry ID ``value``, 0: ID + 1), ``late`` (replies ``delay`` [s] late, default
-  ``LATE_REPLY``: after any timeout the host waits).
+  ``LATE_REPLY``: after any timeout the host waits), ``garble`` (its next
+  ``value`` instructions, or all, arrive with a bad checksum).
 * Two servos with the same ID answer at once; their bytes collide
   (bitwise AND, as on an open-drain line).
 * With ``realtime``, the half-duplex wire is modelled: each packet occupies it
@@ -53,7 +54,7 @@ from stance.hardware.servo_map import ServoMap
 FAULT_KINDS = (
     "silent", "corrupt", "drop", "overload", "overheating", "delay",
     "limp", "block", "load", "temperature", "voltage",
-    "reboot", "unplug", "stuck", "sag", "heat", "wrong_id", "late",
+    "reboot", "unplug", "stuck", "sag", "heat", "wrong_id", "late", "garble",
 )  # fmt: skip
 REBOOT_QUIET = 0.02  # [s] a rebooted servo is deaf this long (emulator choice)
 LATE_REPLY = 0.2  # [s] default delay of a ``late`` reply: beyond the pty's 50 ms margin
@@ -185,6 +186,8 @@ class AxBusModel:
             s.heat = f.value
         elif f.kind == "wrong_id":
             s.reply_id = int(f.value) or (s.id + 1) % 254
+        elif f.kind == "garble":
+            s.garble = count
         elif f.kind == "late":
             s.extra_delay = f.delay or LATE_REPLY
         elif f.kind == "silent":
@@ -267,7 +270,10 @@ class AxBusModel:
         name = p.INSTRUCTION_NAMES.get(inst, f"0x{inst:02X}")
         self.stats.packets[name] = self.stats.packets.get(name, 0) + 1
         targets = [s for s in self.servos if not s.deaf(now) and ident in (s.id, p.BROADCAST_ID)]
-        if p.checksum(pkt[2:-1]) != pkt[-1]:
+        garbled = [s for s in targets if s.garble and s.id == ident]
+        for s in garbled:
+            s.garble -= 1 if s.garble > 0 else 0
+        if garbled or p.checksum(pkt[2:-1]) != pkt[-1]:
             self.stats.checksum_errors += 1
             replies = [
                 (s, p.ERR_CHECKSUM, b"") for s in targets if s.get("status_return_level") == 2

@@ -353,7 +353,7 @@ FAULT_HELP = (
     "KIND:ID[:VALUE][@AFTER_GOALS], KIND one of silent, corrupt[:N], drop[:N], overload, "
     "overheating, delay:MS, limp, block, load:FRACTION, temperature:C, voltage:V, "
     "reboot[:MS deaf], unplug, stuck[:TICK], sag:V_PER_S, heat:C_PER_S, wrong_id[:ID], "
-    "late[:MS]"
+    "late[:MS], garble[:N]"
 )
 
 

@@ -65,7 +65,7 @@ from stance.hardware.stop import (
 )
 from stance.hardware.telemetry import PlayLog, PlayReport, stats, summary
 from stance.hardware.trajectory_file import JointTrajectory
-from stance.hardware.watch import Sample, Watcher
+from stance.hardware.watch import CycleTime, Sample, Watcher, late_cause
 from stance.model.description import ServoSafety
 
 __all__ = ["PlayOptions", "PlayReport", "Player", "check_trajectory", "play"]
@@ -127,6 +127,7 @@ class Player:
         self.late: list[float] = []
         self.bus_time: list[float] = []
         self.sent: list[float] = []
+        self.cycles: list[CycleTime] = []  # since the last row on time
 
     # ------------------------------------------------------------------ before anything moves
     def prepare(self, traj: JointTrajectory) -> tuple[Schedule, Schedule]:
@@ -193,6 +194,8 @@ class Player:
 
     def stream(self, sched: Schedule, phase: str, t0: float) -> None:
         """Send row k at ``t0 + k / rate``."""
+        assert self.watcher is not None
+        self.cycles = []
         for k in range(len(sched.t)):
             deadline = t0 + sched.t[k]
             wait_until(deadline)
@@ -200,12 +203,20 @@ class Player:
             start = time.monotonic()
             late = start - deadline
             if late > self.opt.max_late:
+                now = [*self.cycles, CycleTime(deadline, start, start)]
+                cause = late_cause(now, 1.0 / sched.rate, self.bus.reply_wait, self.smap)
                 raise HardwareError(
                     f"timing: {phase} row {k} is {late * 1e3:.0f} ms late (> max "
-                    f"{self.opt.max_late * 1e3:.0f} ms); stopped, the bus is too slow for "
-                    f"{sched.rate:g} Hz"
+                    f"{self.opt.max_late * 1e3:.0f} ms); stopped: {cause}"
                 )
-            self.send(sched, k, phase, late, start)
+            if late <= 0.5 / sched.rate:  # on time: the cause of a lateness starts after
+                self.cycles = []
+            try:
+                self.send(sched, k, phase, late, start)
+            finally:
+                w = self.watcher
+                self.cycles.append(CycleTime(deadline, start, time.monotonic(), w.retries,
+                                             dict(w.timing)))  # fmt: skip
             if phase == "play":
                 self.late.append(late)
                 self.sent.append(start)

@@ -33,8 +33,9 @@ tracking error takes to grow past the bound.
 
 from __future__ import annotations
 
+import time
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -94,6 +95,8 @@ class Watcher:
         self.allowance = np.zeros(len(smap.channels))  # [rad] added to the bound (ramp)
         self.retried: list[str] = []  # the replies that needed their retry
         self.speeds: dict[int, int] = {}  # the last Moving Speed sent to each servo
+        self.timing: dict[int, float] = {}  # [s] each servo's READ time in the last read()
+        self.retries = 0  # reads retried in the last read()
 
     def note_goals(self, q: np.ndarray | None, speeds: dict[int, int] | None = None) -> None:
         """The goals [rad] just sent (servo map order), and the Moving Speeds with them."""
@@ -122,9 +125,14 @@ class Watcher:
         (a bound, with ``check``); what was read before stays in ``into``.
         """
         ids = self.smap.ids if cycle is None else self.plan.ids(cycle, self.smap.ids)
+        self.timing, self.retries = {}, 0
         for sid in ids:
             if sid not in skip:
-                into[sid] = Sample.parse(sid, self._read(sid))
+                start = time.monotonic()
+                try:
+                    into[sid] = Sample.parse(sid, self._read(sid))
+                finally:
+                    self.timing[sid] = time.monotonic() - start
         if check:
             for sample in into.values():
                 self.check(sample)
@@ -132,13 +140,14 @@ class Watcher:
     def _read(self, sid: int) -> bytes:
         what = f"READ {p.WATCH_ADDRESS}+{p.WATCH_LENGTH}"
         try:
-            data, error = self.bus.read_raw(sid, p.WATCH_ADDRESS, p.WATCH_LENGTH)
+            data, error = self._read_once(sid, what)
         except ServoFault as exc:
             if exc.kind not in ("silent", "corrupt"):
                 raise
             self.retried.append(str(exc))
+            self.retries += 1
             try:
-                data, error = self.bus.read_raw(sid, p.WATCH_ADDRESS, p.WATCH_LENGTH)
+                data, error = self._read_once(sid, what)
             except ServoFault as again:
                 if again.kind not in ("silent", "corrupt"):
                     raise
@@ -146,6 +155,24 @@ class Watcher:
         if error:
             self.bus.check_status(sid, error, what)  # raises the named ServoFault
         return data
+
+    def _read_once(self, sid: int, what: str) -> tuple[bytes, int]:
+        """One READ; a status with the checksum bit alone (the servo got our instruction
+        corrupted: the same worn cable) counts as a corrupt reply, retried once."""
+        try:
+            data, error = self.bus.read_raw(sid, p.WATCH_ADDRESS, p.WATCH_LENGTH)
+        except ServoFault as exc:  # a status without data: its error bits
+            if exc.kind != "error" or exc.error != p.ERR_CHECKSUM:
+                raise
+            data, error = b"", p.ERR_CHECKSUM
+        if error == p.ERR_CHECKSUM:
+            raise ServoFault(
+                sid,
+                "corrupt",
+                f"{self.smap.label(sid)} received a corrupted instruction ({what}; it answered "
+                "with the checksum error bit)",
+            )
+        return data, error
 
     def _count(self, sid: int, kind: str, bad: bool) -> bool:
         """Whether ``kind`` has now been past its bound for WATCH_CYCLES reads of ``sid``."""
@@ -215,3 +242,55 @@ class Watcher:
                 f"{sf.tracking_bound:g} rad, servo_safety.tracking_bound): limp, blocked or "
                 "slipped",
             )
+
+
+@dataclass
+class CycleTime:
+    """When one cycle was due, ran and ended, and what its reads cost (for a late row)."""
+
+    deadline: float  # [s] time.monotonic()
+    start: float
+    end: float
+    retries: int = 0
+    reads: dict[int, float] = field(default_factory=dict)  # [s] per servo
+
+
+def late_cause(cycles: list[CycleTime], period: float, reply_wait: float, smap: ServoMap) -> str:
+    """Why rows came late, from the cycles since the last one on time (the late row last,
+    its end = its start): the process did not
+    run (suspended, starved), retried reads (lost or corrupt replies), one slow servo, or a
+    bus too slow for the rate."""
+    if not cycles:
+        return "the process started late"
+    pairs = zip(cycles, cycles[1:], strict=False)
+    idle = sum(max(0.0, b.start - max(b.deadline, a.end)) for a, b in pairs)
+    over = sum(max(0.0, c.end - c.start - period) for c in cycles)
+    retries = sum(c.retries for c in cycles)
+    if idle >= over:
+        return (
+            f"the process itself did not run for {idle * 1e3:.0f} ms between cycles "
+            "(suspended, e.g. Ctrl-Z or SIGSTOP, or starved of CPU)"
+        )
+    if retries and retries * reply_wait >= over / 2:
+        return (
+            f"{retries} read(s) were retried (lost or corrupt replies, each waits the reply "
+            f"timeout of {reply_wait * 1e3:.1f} ms)"
+        )
+    per: dict[int, float] = {}
+    for c in cycles:
+        for sid, dt in c.reads.items():
+            per[sid] = per.get(sid, 0.0) + dt
+    if per:
+        sid = max(per, key=per.__getitem__)
+        typical = float(np.median(list(per.values())))
+        if per[sid] - typical >= over / 2:
+            n = max(1, len(cycles))
+            return (
+                f"{smap.label(sid)} answers slowly ({per[sid] / n * 1e3:.1f} ms a READ, the "
+                f"others {typical / n * 1e3:.1f} ms)"
+            )
+    mean = sum(c.end - c.start for c in cycles) / len(cycles)
+    return (
+        f"the bus is too slow for {1.0 / period:g} Hz (a cycle takes {mean * 1e3:.1f} ms of "
+        f"the {period * 1e3:.1f} ms period)"
+    )
