@@ -286,10 +286,10 @@ def restore_torque_limits(
 
     Moves nothing: a servo that an alarm left limp still has Torque Enable 1 and its old
     Goal Position (and maybe Moving Speed 0, no limit), so restoring its torque alone would
-    drive it there. First Goal Position = Present Position (clipped into the servo's own
-    angle limits) at ``RESTORE_SPEED``, then torque off (a Goal Position WRITE turns an AX
-    servo's torque on), read back, and only then the Torque Limit. The servo stays limp
-    where it is; ``play`` or ``goto`` ramps it from there.
+    drive it there. First torque off (read back), then Goal Position = Present Position
+    (clipped into the servo's own angle limits) at ``RESTORE_SPEED`` and torque off again
+    (a Goal Position WRITE may turn an AX servo's torque on), and only then the Torque
+    Limit. The servo stays limp where it is; ``play`` or ``goto`` ramps it from there.
     """
     done = []
     min_torque = int(np.ceil(safety.min_torque_fraction * 1023))
@@ -298,18 +298,25 @@ def restore_torque_limits(
         t = report.tables[c.id]
         if t.word("torque_limit") >= min_torque or t.error or t.word("max_torque") < min_torque:
             continue
+        bus.set_torque([c.id], False)  # first: a limit above 0 but low still drives it
         present = bus.read_word(c.id, p.ADDR_PRESENT)
         cw, ccw = t.word("cw_angle_limit"), t.word("ccw_angle_limit")
-        goal = int(np.clip(present, cw, ccw)) if cw or ccw else present
-        bus.write(c.id, p.ADDR_GOAL, goal.to_bytes(2, "little") + speed.to_bytes(2, "little"))
-        bus.set_torque([c.id], False)
+        goal = int(np.clip(present, cw, ccw))
+        how = "first torque off (wheel mode: no goal written)"
+        if cw or ccw:  # not wheel mode, where Moving Speed is a spin
+            data = goal.to_bytes(2, "little") + speed.to_bytes(2, "little")
+            bus.write(c.id, p.ADDR_GOAL, data)
+            bus.set_torque([c.id], False)  # a Goal Position WRITE may turn an AX's torque on
+            how = (
+                f"first torque off and Goal Position = Present Position (tick {goal}) at "
+                f"{RESTORE_SPEED:g} rad/s"
+            )
         value = t.word("max_torque")
         bus.write(c.id, p.ADDR_TORQUE_LIMIT, value.to_bytes(2, "little"))
         back = bus.read_word(c.id, p.ADDR_TORQUE_LIMIT)
         done.append(
-            f"{smap.label(c.id)}: Torque Limit {t.word('torque_limit')} -> {back}; "
-            f"first Goal Position = Present Position (tick {goal}) at {RESTORE_SPEED:g} rad/s "
-            "and torque off: nothing moved, the servo stays limp where it is"
+            f"{smap.label(c.id)}: Torque Limit {t.word('torque_limit')} -> {back}; {how}: "
+            "nothing moved, the servo stays limp where it is"
         )
     return done
 
