@@ -96,7 +96,8 @@ def _add_epilog(parser: argparse.ArgumentParser) -> None:
     formatter = parser.formatter_class
     if isinstance(formatter, type) and issubclass(formatter, argparse.RawDescriptionHelpFormatter):
         text = textwrap.fill(text, 78)  # raw formatters print the epilog as it is
-    parser.epilog = f"{parser.epilog}\n\n{text}" if parser.epilog else text
+    if not (parser.epilog and "exit codes:" in parser.epilog):  # its own (robot ...) once
+        parser.epilog = f"{parser.epilog}\n\n{text}" if parser.epilog else text
     for action in parser._actions:
         if isinstance(action, argparse._SubParsersAction):
             for sub in dict.fromkeys(action.choices.values()):  # aliases share a parser

@@ -349,3 +349,44 @@ def test_a_suspended_process_is_named_as_the_cause(
     assert proc.returncode == 1, err
     assert re.search(r"late \(> max 250 ms\); stopped: the process itself did not run for "
                      r"\d+ ms between cycles \(suspended", err), err  # fmt: skip
+
+
+# ----------------------------------------------------------------------------- (13)
+
+
+def test_after_sigkill_the_temporary_log_holds_every_row_sent(
+    emulator, write_trajectory, tmp_path, full_rate
+) -> None:
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = write_trajectory(duration=3.0, rate=full_rate)
+    cmd = [sys.executable, "-m", "stance.cli", "robot", "play", str(path), "--port",
+           emulator.port, "--rate", str(full_rate), "--log", str(tmp_path / "log.csv")]  # fmt: skip
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 20.0
+        while emulator.status()["goal_packets"] < 16:
+            assert proc.poll() is None and time.monotonic() < deadline
+            time.sleep(0.005)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    sent = emulator.status()["goal_packets"]
+    (tmp,) = tmp_path.glob(".log.csv.tmp-*")
+    lines = tmp.read_text().splitlines()
+    assert lines[0].startswith("t,phase,row,late_ms,")
+    assert len(lines) - 1 >= sent - 1  # every row but the one being sent at the kill
+
+
+def test_emulate_help_prints_the_exit_codes_once(capsys) -> None:
+    with pytest.raises(SystemExit):
+        main(["robot", "emulate", "--help"])
+    out = capsys.readouterr().out
+    assert out.count("exit codes:") == 1
+    assert "reboot" in out and "unplug" in out

@@ -8,8 +8,9 @@ was sent), ``late_ms`` (send time after the deadline), then per servo joint:
 ``load_J`` (signed fraction of full torque, + = CCW), ``voltage_J`` [V],
 ``temperature_J`` [deg C] (empty where that servo was not read in that cycle).
 
-The rows go to a temporary file beside ``PATH`` (``.NAME.tmp-*``), flushed
-every ``FLUSH_ROWS`` rows, and replace ``PATH`` when the play ends, however it
+The rows go to a temporary file beside ``PATH`` (``.NAME.tmp-*``), each
+flushed to the kernel as soon as its reads are in (``FLUSH_ROWS`` = 1; one
+write a cycle), and replace ``PATH`` when the play ends, however it
 ends (fault, Ctrl-C, SIGTERM, SIGHUP): a previous log is never half
 overwritten. Only a SIGKILL leaves the temporary file, holding every row up
 to then. ``PATH.json`` (written the same way) has the summary: rates, timing,
@@ -37,7 +38,7 @@ from stance.hardware.watch import Sample
 from stance.output_files import replacing
 from stance.outputs import remove_stale
 
-FLUSH_ROWS = 50
+FLUSH_ROWS = 1  # every row reaches the file at once: a SIGKILL loses none before it
 QUANTITIES = ("goal", "present", "load", "voltage", "temperature")
 
 
@@ -96,6 +97,7 @@ class PlayLog:
         self.fh: TextIO | None = os.fdopen(fd, "w", newline="")
         self.writer = csv.writer(self.fh)
         self.writer.writerow(columns(smap))
+        self.fh.flush()
         self.t0 = 0.0  # [s] time.monotonic() the t column counts from
         self.pending: list[object] | None = None
         self.rows = 0
@@ -123,6 +125,7 @@ class PlayLog:
             self.pending[j + 2 * m] = f"{s.load:+.3f}"
             self.pending[j + 3 * m] = f"{s.voltage:.1f}"
             self.pending[j + 4 * m] = s.temperature
+        self.commit()  # the row is complete: on disk now, not at the next cycle
 
     def commit(self) -> None:
         if self.pending is None or self.fh is None:
