@@ -25,10 +25,14 @@ option validated before the port was opened:
 5. Hold: the servos keep the last row with torque on; Moving Speed is reset
    to what each servo had before the play.
 
-Any fault, watched bound, late row or signal (Ctrl-C, SIGTERM, SIGHUP) ends
-the sending of the motion; the stop policy (:mod:`stance.hardware.stop`)
+The ramp, the settle and the hold are watched like the motion (tracking
+included); after the hold a joint farther than ``GOAL_TOLERANCE`` from the last
+row is a fault. Any fault, watched bound, late row or signal (Ctrl-C, SIGTERM,
+SIGHUP) ends the sending of the motion; the stop policy (:mod:`stance.hardware.stop`)
 then brings the joints to rest along the path (the faulted servo gets
-nothing more), holds, optionally relaxes, and the log is written.
+nothing more). After a signal the servos hold (or relax after S s); after a
+fault the faulted servo goes torque-off at once, the others hold, watched, for
+``FAULT_HOLD`` and then relax. The log is written in every case.
 """
 
 from __future__ import annotations

@@ -12,7 +12,10 @@ reason (a servo fault, a watched bound, a late row, Ctrl-C, SIGTERM, SIGHUP):
   seconds (to lower a robot held by hand, or to cool servos).
 
 The stop goals follow the checked path (:func:`stance.hardware.schedule.decelerate`);
-a servo that faulted gets no goal after its fault. The log is written in every
+a servo that faulted gets no goal after its fault. After a *fault* (not a signal)
+the end state is fixed (:meth:`stance.hardware.player.Player.fault_end`): the
+faulted servo torque-off at once, the others held and watched for
+``player.FAULT_HOLD`` (1 s; ``relax-after=S``: S), then torque off on every servo. The log is written in every
 case. A second signal during the stop abandons it at the next safe point
 (nothing more is sent). Signal handlers only set flags, checked before every
 packet that moves a servo, so a goal is never on the bus without being in the log.
