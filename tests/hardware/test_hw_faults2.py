@@ -347,8 +347,8 @@ def test_a_suspended_process_is_named_as_the_cause(
             proc.kill()
             proc.wait()
     assert proc.returncode == 1, err
-    assert re.search(r"late \(> max 250 ms\); stopped: the process itself did not run for "
-                     r"\d+ ms between cycles \(suspended", err), err  # fmt: skip
+    assert re.search(r"late \(> max 250 ms\); stopped: the process was suspended \(Ctrl-Z "
+                     r"or SIGSTOP\) and continued", err), err  # fmt: skip
 
 
 # ----------------------------------------------------------------------------- (13)

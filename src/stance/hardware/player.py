@@ -208,7 +208,8 @@ class Player:
             late = start - deadline
             if late > self.opt.max_late:
                 now = [*self.cycles, CycleTime(deadline, start, start)]
-                cause = late_cause(now, 1.0 / sched.rate, self.bus.reply_wait, self.smap)
+                cause = late_cause(now, 1.0 / sched.rate, self.bus.reply_wait, self.smap,
+                                   self.flag.continued)  # fmt: skip
                 raise HardwareError(
                     f"timing: {phase} row {k} is {late * 1e3:.0f} ms late (> max "
                     f"{self.opt.max_late * 1e3:.0f} ms); stopped: {cause}"

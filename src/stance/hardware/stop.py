@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -92,6 +93,7 @@ class SignalFlag:
     def __init__(self) -> None:
         self.signame: str | None = None
         self.abandon = False  # a second signal: stop sending at once
+        self.continued: float | None = None  # [s] time.monotonic() of the last SIGCONT
 
     def check(self) -> None:
         """Raise KeyboardInterrupt at a safe point if a signal came."""
@@ -115,11 +117,16 @@ def deferred_signals(flag: SignalFlag) -> Iterator[SignalFlag]:
         else:
             flag.signame = signal.Signals(signum).name
 
+    def continued(signum: int, frame: object) -> None:  # after Ctrl-Z / SIGSTOP: a late row
+        flag.continued = time.monotonic()  # names it
+
     previous = {}
     for name in STOP_SIGNALS:
         sig = getattr(signal, name, None)
         if sig is not None:
             previous[sig] = signal.signal(sig, handler)
+    if hasattr(signal, "SIGCONT"):
+        previous[signal.SIGCONT] = signal.signal(signal.SIGCONT, continued)
     try:
         yield flag
     finally:

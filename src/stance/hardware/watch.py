@@ -255,13 +255,21 @@ class CycleTime:
     reads: dict[int, float] = field(default_factory=dict)  # [s] per servo
 
 
-def late_cause(cycles: list[CycleTime], period: float, reply_wait: float, smap: ServoMap) -> str:
+def late_cause(
+    cycles: list[CycleTime],
+    period: float,
+    reply_wait: float,
+    smap: ServoMap,
+    continued: float | None = None,
+) -> str:
     """Why rows came late, from the cycles since the last one on time (the late row last,
     its end = its start): the process did not
     run (suspended, starved), retried reads (lost or corrupt replies), one slow servo, or a
-    bus too slow for the rate."""
+    bus too slow for the rate. ``continued``: when a SIGCONT came (time.monotonic())."""
     if not cycles:
         return "the process started late"
+    if continued is not None and continued >= cycles[0].deadline - period:
+        return "the process was suspended (Ctrl-Z or SIGSTOP) and continued (SIGCONT)"
     pairs = zip(cycles, cycles[1:], strict=False)
     idle = sum(max(0.0, b.start - max(b.deadline, a.end)) for a, b in pairs)
     over = sum(max(0.0, c.end - c.start - period) for c in cycles)
