@@ -378,7 +378,8 @@ def parse_fault(spec: str) -> Fault:
             return Fault(kind, ident, int(after) if after else 0, delay=value / 1000.0)
         return Fault(kind, ident, int(after) if after else 0, value=value)
     except (IndexError, ValueError) as exc:
-        raise ValueError(f"--fault {spec!r}: {exc}; valid: {FAULT_HELP}") from None
+        why = str(exc).split("; valid:")[0]  # an unknown kind lists the kinds: once here
+        raise ValueError(f"--fault {spec!r}: {why}; valid: {FAULT_HELP}") from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
