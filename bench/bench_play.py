@@ -3,8 +3,8 @@
 For each configuration it measures, over ``--seconds`` each:
 
 * ``cycle``: back-to-back play cycles (SYNC_WRITE of goal + speed to every
-  servo, then one READ of 36..43 per servo: position, speed, load, voltage,
-  temperature, what ``play`` watches), as fast as the bus allows -> the
+  servo, then one READ of 32..43 per servo: moving speed, torque limit, position,
+  speed, load, voltage, temperature, what ``play`` watches), as fast as the bus allows -> the
   achievable rate; ``cycle_pos``: the same with READs of the position only
   (36+2), so the difference is what the watch costs;
 * ``write``: SYNC_WRITEs alone (no read-back), 500 of them closed by one READ;

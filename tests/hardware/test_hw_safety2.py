@@ -102,6 +102,14 @@ def test_the_rate_is_costed_at_the_given_baudrate(capsys, emulator, write_trajec
     assert emulator.goal_records() == []
 
 
+def test_a_portless_dry_run_is_costed_at_the_given_baudrate(capsys, write_trajectory) -> None:
+    traj = str(write_trajectory())
+    rc = main(["robot", "play", traj, "--baudrate", "57600", "--rate", "500", "--dry-run"])
+    _, err = capsys.readouterr()
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "57600 bit/s" in err and "--rate 500" in err, err
+
+
 def test_a_rate_that_bends_the_path_is_refused_naming_one_that_fits(
     capsys, emulator, write_trajectory, desc, smap
 ) -> None:
@@ -114,8 +122,7 @@ def test_a_rate_that_bends_the_path_is_refused_naming_one_that_fits(
     assert resample_error(traj, smap, 2.0, 1.0)[0] > 0.25
     rc = main(["robot", "play", str(path), "--port", emulator.port, "--rate", "2", "--dry-run"])
     out, err = capsys.readouterr()
-    # exit 2 (a bad --rate) once player.py passes plan(..., asked=opt.rate is not None)
-    assert rc in (1, 2) and len(err.strip().splitlines()) == 1, err
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err  # a bad --rate: input
     m = re.search(r"played at 2 Hz the path is (\S+) rad from the file at servo ID "
                   r"\d+ \(\w+\), line \d+ .*above the 0\.05 rad allowed.*it fits at --rate (\d+)",
                   err)  # fmt: skip

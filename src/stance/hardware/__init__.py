@@ -5,6 +5,7 @@ Imports nothing (no module here imports the package back); use the modules:
 * :mod:`~stance.hardware.servo_map`: joint angles [rad] <-> servo ticks, from the robot file;
 * :mod:`~stance.hardware.protocol`: Protocol 1.0 and the AX-12A control table, as data;
 * :mod:`~stance.hardware.bus`: the bus on ``dynamixel-sdk`` (READ per servo, SYNC_WRITE);
+* :mod:`~stance.hardware.port_lock`: one program on a port at a time (flock, TIOCEXCL);
 * :mod:`~stance.hardware.trajectory_file`: the joint-trajectory CSV (a total reader);
 * :mod:`~stance.hardware.budget`: bus time, sustainable rates, row budgets;
 * :mod:`~stance.hardware.health`: the health check before anything moves;

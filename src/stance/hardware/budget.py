@@ -4,9 +4,10 @@ Bus time (``shared/data/bioloid.md``, 10 bits a byte at the baud rate):
 
 * a play cycle writes goal + Moving Speed to every servo in one SYNC_WRITE
   (``8 + 5 m`` bytes, no reply): 98 bytes = 0.98 ms for 18 servos at 1 Mbps;
-* then watches the servos with one READ of Present Position .. Present
-  Temperature (36..43, 8 bytes) each, since AX servos have no SYNC_READ or
-  BULK_READ: 8 + 14 bytes = 0.22 ms on the wire, plus the servo's Return
+* then watches the servos with one READ of Moving Speed .. Present Temperature
+  (32..43, 12 bytes: the Moving Speed and Torque Limit show a reset or a lost torque,
+  :mod:`stance.hardware.watch`) each, since AX servos have no SYNC_READ or
+  BULK_READ: 8 + 18 bytes = 0.26 ms on the wire, plus the servo's Return
   Delay Time (500 us by default), the USB adapter's latency and
   ``HOST_PER_READ`` of host time (Python, the SDK, the kernel).
 
@@ -65,7 +66,7 @@ def max_rate(smap: ServoMap) -> float:
 
 @dataclass(frozen=True)
 class WatchPlan:
-    """Which servos a cycle reads (36..43), and what that costs."""
+    """Which servos a cycle reads (32..43), and what that costs."""
 
     rate: float  # [Hz]
     servos: int  # m

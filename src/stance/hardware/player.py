@@ -149,7 +149,7 @@ class Player:
         self.report.warnings += choice.warnings
         self.watcher = Watcher(self.bus, smap, self.safety, choice.plan)
         bb.check_play_rows(traj.duration, opt.speed_scale, rate, "--rate")
-        sched = plan(traj, smap, rate, opt.speed_scale)
+        sched = plan(traj, smap, rate, opt.speed_scale, asked=opt.rate is not None)
         check_schedule(sched, smap, f"{traj.source}: resampled at {rate:g} Hz,")
         q_now = smap.to_rad(self.health.present(smap))
         distance = np.abs(sched.q[0] - q_now)

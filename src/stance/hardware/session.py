@@ -44,7 +44,8 @@ def servo_description(path) -> RobotDescription:
 
 
 def robot(args: argparse.Namespace) -> tuple[RobotDescription, ServoMap]:
-    """The robot file and its servo map; its baud rate must be one the SDK can set."""
+    """The robot file and its servo map, on the bus at ``--baudrate`` where it is given;
+    the file's baud rate must be one the SDK can set."""
     desc = servo_description(args.robot)
     smap = ServoMap.from_description(desc)
     if smap.baudrate not in o.p.SDK_BAUDRATES:
@@ -52,6 +53,9 @@ def robot(args: argparse.Namespace) -> tuple[RobotDescription, ServoMap]:
             f"{desc.source}: servo_bus.baudrate: {smap.baudrate} is not a rate the SDK can "
             f"set (valid: {', '.join(str(b) for b in o.p.SDK_BAUDRATES)})"
         )
+    baudrate = getattr(args, "baudrate", None)
+    if baudrate is not None:  # every cost and check on the bus at the rate it will run at
+        smap = smap.at_baudrate(o.check_baudrate(baudrate))
     return desc, smap
 
 
