@@ -209,6 +209,33 @@ def _add_foot(model: pin.Model, spec: FootSpec, source: str) -> UrdfFoot:
     )
 
 
+def _leg(model: pin.Model, joint: int) -> list[int]:
+    """The joints from the base (excluded) down to ``joint``, base side first."""
+    chain = []
+    while joint > 1:
+        chain.append(joint)
+        joint = model.parents[joint]
+    return chain[::-1]
+
+
+def _check_legs(model: pin.Model, feet: tuple[UrdfFoot, ...], source: str) -> None:
+    """Each foot on a leg of its own: the laws command each leg's joints from its foot's
+    task, so a joint on two legs is commanded twice. Two frames on one link, a foot on
+    another foot's leg, or a leg hung from another leg's link passed the frame check and
+    loaded (issue 23's fuzz tests; the soles were refused later, naming the posture)."""
+    for k, b in enumerate(feet):
+        leg_b = _leg(model, model.getJointId(b.joint))
+        for a in feet[:k]:
+            shared = [j for j in _leg(model, model.getJointId(a.joint)) if j in leg_b]
+            if shared:
+                raise DescriptionError(
+                    f"{source}: foot {b.name!r}: its leg (frame {b.frame!r}, joint "
+                    f"{b.joint!r}) shares joint {model.names[shared[0]]!r} with the leg of foot "
+                    f"{a.name!r} (frame {a.frame!r}); valid: each foot on a leg of its own "
+                    "from the base link"
+                )
+
+
 def parse_urdf_robot(data: dict[str, Any], path: Path) -> UrdfDescription:
     """The description of a URDF robot file (see the module docstring)."""
     rf = read_robot_file(data, path)
@@ -221,6 +248,7 @@ def parse_urdf_robot(data: dict[str, Any], path: Path) -> UrdfDescription:
     link_of[1] = prep.root_link
     notes = list(prep.notes) + fix_inertias(model, link_of, rf.source)
     feet = tuple(_add_foot(model, spec, rf.source) for spec in rf.feet)
+    _check_legs(model, feet, rf.source)
     name = rf.name or model.name
     check_name(rf.source, "robot name (set [robot] name)", name)
     joints = tuple(

@@ -36,6 +36,7 @@ import numpy as np
 import pinocchio as pin
 
 from stance.errors import DescriptionError
+from stance.model.fields import LENGTH
 from stance.model.urdf_file import check_name
 
 MOVING = ("revolute", "prismatic", "continuous")
@@ -86,7 +87,9 @@ def read_xml(path: Path, what: str, source: str) -> tuple[str, ET.Element]:
         raise DescriptionError(f"{source}: {what}: {path} is not readable XML ({exc})") from None
 
 
-def _numbers(el: ET.Element, key: str, n: int, where: str, what: str) -> list[float] | None:
+def _numbers(
+    el: ET.Element, key: str, n: int, where: str, what: str, bound: float = math.inf
+) -> list[float] | None:
     raw = el.get(key)
     if raw is None:
         return None
@@ -94,9 +97,11 @@ def _numbers(el: ET.Element, key: str, n: int, where: str, what: str) -> list[fl
         values = [float(x) for x in raw.split()]
     except ValueError:
         values = []
-    if len(values) != n or not all(math.isfinite(v) for v in values):
+    if len(values) != n or not all(math.isfinite(v) and abs(v) <= bound for v in values):
+        within = f", each within +-{bound:g} m" if math.isfinite(bound) else ""
         raise DescriptionError(
-            f"{where}: {what} {key}={raw!r}; valid: {n} finite number{'s' if n > 1 else ''}"
+            f"{where}: {what} {key}={raw[:60]!r}; valid: {n} finite number"
+            f"{'s' if n > 1 else ''}{within}"
         )
     return values
 
@@ -104,7 +109,9 @@ def _numbers(el: ET.Element, key: str, n: int, where: str, what: str) -> list[fl
 def check_numbers(root: ET.Element, where: str) -> None:
     """Every number Pinocchio and MuJoCo would take from the URDF is finite, and the masses,
     moments and axes are physical: a NaN mass was reported as an 8 kg robot, a 1e300 or a
-    negative mass was "fixed" with a note, a zero axis moved nothing (issue 23)."""
+    negative mass was "fixed" with a note, a zero axis moved nothing (issue 23); an origin
+    is within :data:`~stance.model.fields.LENGTH` (a centre of mass at 1e300 m was a
+    LinAlgError traceback, issue 23's fuzz tests)."""
     moving = 0
     for link in root.findall("link"):
         name = link.get("name", "")
@@ -113,7 +120,7 @@ def check_numbers(root: ET.Element, where: str) -> None:
             continue
         origin = inertial.find("origin")
         if origin is not None:
-            _numbers(origin, "xyz", 3, where, f"link {name!r}: inertial origin")
+            _numbers(origin, "xyz", 3, where, f"link {name!r}: inertial origin", LENGTH)
             _numbers(origin, "rpy", 3, where, f"link {name!r}: inertial origin")
         mass = inertial.find("mass")
         m = _numbers(mass, "value", 1, where, f"link {name!r}: mass") if mass is not None else None
@@ -137,7 +144,7 @@ def check_numbers(root: ET.Element, where: str) -> None:
         name, kind = j.get("name", ""), j.get("type", "")
         origin = j.find("origin")
         if origin is not None:
-            _numbers(origin, "xyz", 3, where, f"joint {name!r}: origin")
+            _numbers(origin, "xyz", 3, where, f"joint {name!r}: origin", LENGTH)
             _numbers(origin, "rpy", 3, where, f"joint {name!r}: origin")
         if kind not in MOVING:
             continue
