@@ -267,18 +267,13 @@ def keyframes(mf: MotionFile, pages: list[Page], smap: ServoMap) -> tuple[np.nda
         )
     times: list[float] = []
     poses: list[np.ndarray] = []
+    seen: dict[tuple[int, int], np.ndarray] = {}  # a repeated page's poses, checked once
     t = 0.0
     for page in pages:
         for k, step in enumerate(page.steps):
-            ticks = np.array([step.positions[i] for i in smap.ids])
-            q = smap.to_rad(ticks)
-            for j, c in enumerate(smap.channels):
-                if not c.lower <= q[j] <= c.upper:
-                    raise MotionFileError(
-                        f"{mf.source}: page {page.number} ({page.name}) step {k + 1}: "
-                        f"{smap.label(c.id)} tick {ticks[j]} = {q[j]:.4f} rad is outside its "
-                        f"limits [{c.lower:.4f}, {c.upper:.4f}] rad"
-                    )
+            q = seen.get((page.number, k))
+            if q is None:
+                q = seen[page.number, k] = _pose(mf, page, k, step, smap)
             if times:
                 t += step.time / page.speed_rate
             times.append(t)
@@ -288,6 +283,20 @@ def keyframes(mf: MotionFile, pages: list[Page], smap: ServoMap) -> tuple[np.nda
                 times.append(t)
                 poses.append(q)
     return np.array(times), np.array(poses)
+
+
+def _pose(mf: MotionFile, page: Page, k: int, step: Step, smap: ServoMap) -> np.ndarray:
+    """Step ``k``'s joint angles [rad] (servo map order), each inside its joint's limits."""
+    ticks = np.array([step.positions[i] for i in smap.ids])
+    q = smap.to_rad(ticks)
+    for j, c in enumerate(smap.channels):
+        if not c.lower <= q[j] <= c.upper:
+            raise MotionFileError(
+                f"{mf.source}: page {page.number} ({page.name}) step {k + 1}: "
+                f"{smap.label(c.id)} tick {ticks[j]} = {q[j]:.4f} rad is outside its "
+                f"limits [{c.lower:.4f}, {c.upper:.4f}] rad"
+            )
+    return q
 
 
 def to_trajectory(
@@ -362,17 +371,35 @@ def duration(pages: list[Page]) -> float:
 
 def _check_rows(pages: list[Page], rate: float, src: str) -> None:
     """A motion of more rows than a play may have is refused before it is made (255 repeats
-    at Speed Rate 0.01 exhausted memory, issue 23): the player's own cap."""
+    at Speed Rate 0.01 exhausted memory, issue 23): the player's own cap. The rows are
+    :func:`to_trajectory`'s at most: the grid's, and one for every step and every pause
+    (7 a page was assumed before, so that 100 chained pages of 7 steps with pauses at Speed
+    Rate 100 wrote 364 140 rows past the cap of 200 000, issue 23's fuzz tests)."""
     from stance.hardware.budget import MAX_PLAY_ROWS
 
     seconds = duration(pages)
-    rows = seconds * rate + len(pages) * MAX_STEPS + 1
+    keys = sum(len(p.steps) + sum(s.pause > 0 for s in p.steps) for p in pages)
+    rows = math.floor(seconds * rate) + 1 + keys
     if rows > MAX_PLAY_ROWS:
         raise OptionError(
             f"mtn import {src}: the pages play {seconds:.6g} s = {rows:.3g} rows at "
             f"{rate:g} Hz, above the cap of {MAX_PLAY_ROWS} rows a play may have (valid: a "
             "lower --rate, or fewer pages or repeats)"
         )
+
+
+def _played(pages: list[Page], most: int = 8) -> str:
+    """The pages in the order they play, a repeated page once with its count: ``[1, 2 x3]``
+    (a chain of 100 pages repeated 255 times printed 25 500 numbers on one line)."""
+    runs: list[list[int]] = []
+    for p in pages:
+        if runs and runs[-1][0] == p.number:
+            runs[-1][1] += 1
+        else:
+            runs.append([p.number, 1])
+    shown = [f"{n} x{k}" if k > 1 else str(n) for n, k in runs[:most]]
+    more = f", ... ({len(pages)} in all)" if len(runs) > most else ""
+    return "[" + ", ".join(shown) + more + "]"
 
 
 def mtn_command(args: argparse.Namespace) -> int:
@@ -413,6 +440,6 @@ def mtn_command(args: argparse.Namespace) -> int:
     t, q = to_trajectory(mf, pages, smap, args.rate)
     with atomic_file(out, "--out", overwrite=True) as tmp:  # checked above; no .tmp left
         write_joint_trajectory(tmp, t, q, smap.joint_names)
-    print(f"wrote {out}: pages {[p.number for p in pages]}, {len(t)} rows over {t[-1]:.3f} s; "
+    print(f"wrote {out}: pages {_played(pages)}, {len(t)} rows over {t[-1]:.3f} s; "
           f"play it with: stance robot play {out} --port PORT")  # fmt: skip
     return 0
