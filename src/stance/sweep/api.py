@@ -23,7 +23,7 @@ from stance.scenario import Scenario, load_scenario, shipped_scenarios
 from stance.sweep.execute import DaskExecutor, Executor, InProcess, batch_size, make_batches
 from stance.sweep.plan import Definition, RandomAxis, axis_from_values, prepare, resolve_key
 from stance.sweep.runner import Job
-from stance.sweep.store import DONE, SweepFolder
+from stance.sweep.store import DONE, SweepFolder, check_kept
 
 
 def walk_scenario() -> str:
@@ -90,7 +90,12 @@ def run_sweep(
     job = Job(d.scenario, tuple(d.keys), d.simulate, d.check, d.step)
     have: set[int] = set()
     if folder is not None:
-        old = folder.rows()
+        try:
+            old = folder.rows()
+            check_kept(old, d.columns, runs, _result_columns(d), folder.path)
+        except BaseException:
+            folder.close()
+            raise
         if len(old):
             have = set(old.loc[old["status"].isin(DONE), "run"].astype(int))
     todo = [(i, v) for i, v in enumerate(runs) if i not in have]
@@ -107,6 +112,12 @@ def run_sweep(
         return folder.finish(csv=csv, figure=figure)
     frame = pd.DataFrame(kept)
     return frame.sort_values("run", kind="stable").reset_index(drop=True) if len(frame) else frame
+
+
+def _result_columns(d: Definition) -> list[str]:
+    """The columns a run that went has (what the closing report reads)."""
+    check = ["feasible", "first_failure_t", "first_failure"] if d.check else []
+    return check + (["completed", "torso_tracking_rms_m", "zmp_min_margin_m"] if d.simulate else [])
 
 
 def make_executor(

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import sys
 import time
@@ -41,8 +42,16 @@ MARKER_TMP = MARKER + ".tmp"
 DONE = ("ok", "error")  # statuses --resume keeps; "lost" runs go again
 
 
+PART = re.compile(r"part-([0-9]{6})\.parquet")
+STATUSES = (*DONE, "lost")
+
+
 def _part_name(k: int) -> str:
     return f"part-{k:06d}.parquet"
+
+
+def _is_part(name: str) -> bool:
+    return PART.fullmatch(name) is not None
 
 
 class SweepFolder:
@@ -55,7 +64,7 @@ class SweepFolder:
 
     def _set_files(self, files: list[str], n_runs: int) -> None:
         self.files, self.n_runs = files, n_runs
-        parts = [int(f[5:11]) for f in files if f.startswith("part-") and f.endswith(".parquet")]
+        parts = [int(m.group(1)) for f in files if (m := PART.fullmatch(f))]
         self.next_part = max(parts, default=-1) + 1
 
     # ------------------------------------------------------------------ opening
@@ -117,34 +126,38 @@ class SweepFolder:
         target = self.path
         marker = read_marker(target) or {"files": []}
         doc = _definition_doc(target, path)
-        if definition is None:  # the folder's own: it must read back, before anything moves
-            from stance.errors import StanceError
-            from stance.sweep.plan import from_json
-
-            try:
-                from_json(doc["definition"])
-            except (KeyError, TypeError, ValueError, IndexError, StanceError) as exc:
-                raise OutputError(
-                    f"--resume: {Path(path) / DEFINITION}: its definition does not read back "
-                    f"({type(exc).__name__}: {exc}); valid: the sweep.json `stance sweep` "
-                    "wrote, or start the sweep again in a new --out"
-                ) from None
         if definition is not None and doc["definition"] != definition:
             diff = _first_difference(doc["definition"], definition)
             raise ScenarioError(
                 f"--resume: the sweep in {path} differs from this command's at {diff}; valid: "
                 "the same sweep (or --resume with no axes: the folder's own), or a new --out"
             )
+        # before anything moves: the definition reads back and makes the runs it says, the
+        # marker names files of this folder, and every readable rows file is a sweep's rows
+        n_runs = _run_count(doc, Path(path) / DEFINITION)
+        for f in marker["files"]:
+            if not f or "/" in f or "\0" in f or f in (".", ".."):  # "../x.tmp" was deleted
+                raise OutputError(
+                    f"--resume: {Path(path) / MARKER}: lists {f[:60]!r}, not a file of the "
+                    "folder; valid: the marker `stance sweep` wrote, or a new --out"
+                )
         files = [f for f in marker["files"] if (target / f).exists() or f == MARKER_TMP]
-        self._set_files(sorted(set(files) | {DEFINITION, MARKER_TMP}), int(doc["runs"]))
+        cut = set()  # rows files that are not readable Parquet: their runs run again
+        for f in files:
+            p = target / f
+            if (_is_part(f) or f == RESULTS) and p.is_file():
+                shown = f"--resume: {Path(path) / f}"
+                if not _readable(p) or _rows_of(p, n_runs, shown, resumable=True) is None:
+                    cut.add(f)
+        self._set_files(sorted(set(files) | {DEFINITION, MARKER_TMP}), n_runs)
         for f in list(self.files):
             p = target / f
             if f.endswith(".tmp") and p.is_file():
                 p.unlink()
-            if f.startswith("part-") and f.endswith(".parquet") and not _readable(p):
+            if _is_part(f) and f in cut:
                 p.unlink(missing_ok=True)  # cut by a kill while being renamed? run again
                 self.files.remove(f)
-            elif f == RESULTS and p.is_file() and not _readable(p):  # truncated: its runs
+            elif f == RESULTS and f in cut:  # truncated: its runs
                 print(  # have no rows now, so they run again (as lost runs do)
                     f"stance: note: --resume: {p} is not readable Parquet (truncated?); its "
                     "runs run again",
@@ -173,14 +186,23 @@ class SweepFolder:
         tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
         os.replace(tmp, self.path / MARKER)
 
-    def _commit(self, name: str, write) -> None:
-        """Write file ``name`` through ``name.tmp``, each listed in the marker first."""
+    def _commit(self, name: str, write, optional: bool = False) -> None:
+        """Write file ``name`` through ``name.tmp``, each listed in the marker first. With
+        ``optional``, a ``write`` that writes nothing (a map of rows without its outcome)
+        leaves no ``name`` (a previous one removed with it): a sweep whose every run failed
+        ended in "writing sweep.png failed (No such file or directory)", unfinished, before
+        (issue 23's fuzz tests)."""
         tmp = self.path / (name + ".tmp")
         with hold_signals():
             try:
                 self.files = sorted(set(self.files) | {name, name + ".tmp"})
                 self._write_marker(complete=False)
                 write(tmp)
+                if optional and not tmp.exists():
+                    (self.path / name).unlink(missing_ok=True)
+                    self.files = sorted(set(self.files) - {name, name + ".tmp"})
+                    self._write_marker(complete=False)
+                    return
                 os.replace(tmp, self.path / name)
                 self.files.remove(name + ".tmp")
                 self._write_marker(complete=False)
@@ -204,7 +226,7 @@ class SweepFolder:
 
     def rows(self):
         """Every row so far (a DataFrame, by run; a later row of a run replaces an earlier)."""
-        return read_rows(self.path, self.files)
+        return read_rows(self.path, self.files, self.n_runs)
 
     def finish(self, csv: bool = False, figure=None) -> Any:
         """``sweep.parquet`` (and ``sweep.csv``, and the figure ``figure(frame, path)``
@@ -214,9 +236,9 @@ class SweepFolder:
         if csv:
             self._commit(CSV, lambda p: frame.to_csv(p, index=False))
         if figure is not None and len(frame):
-            self._commit(MAP, lambda p: figure(frame, p))
+            self._commit(MAP, lambda p: figure(frame, p), optional=True)
         with hold_signals():
-            for f in [f for f in self.files if f.startswith("part-")]:
+            for f in [f for f in self.files if _is_part(f)]:
                 (self.path / f).unlink(missing_ok=True)
                 self.files.remove(f)
             complete = len(frame) == self.n_runs
@@ -258,6 +280,29 @@ def _definition_doc(target: Path, shown: str | os.PathLike[str]) -> dict[str, An
     )
 
 
+def _run_count(doc: dict[str, Any], shown: Path) -> int:
+    """The runs of the definition in ``doc`` (sweep.json), which must read back as a
+    sweep and make as many runs as ``doc["runs"]`` says (a count changed by hand kept a
+    finished sweep unfinished for ever, issue 23's fuzz tests)."""
+    from stance.sweep.plan import from_json
+
+    try:
+        n = from_json(doc["definition"]).n_runs
+    except Exception as exc:  # any JSON: KeyError, TypeError, AttributeError, StanceError...
+        raise OutputError(
+            f"--resume: {shown}: its definition does not read back ({type(exc).__name__}: "
+            f"{str(exc)[:200]}); valid: the sweep.json `stance sweep` wrote, or start the "
+            "sweep again in a new --out"
+        ) from None
+    if not isinstance(n, int) or n != doc["runs"]:
+        raise OutputError(
+            f"--resume: {shown}: says runs = {doc['runs']!r}, its definition makes "
+            f"{_brief(n)}; valid: the sweep.json `stance sweep` wrote, or start the sweep "
+            "again in a new --out"
+        )
+    return n
+
+
 def _readable(p: Path) -> bool:
     try:
         import pyarrow.parquet as pq
@@ -268,18 +313,59 @@ def _readable(p: Path) -> bool:
         return False
 
 
-def read_rows(folder: Path, files: list[str] | None = None):
-    """The rows of a sweep folder: ``sweep.parquet`` and the parts after it, one per run."""
+def _rows_of(p: Path, n_runs: int | None, shown: str, resumable: bool = False):
+    """The rows in ``p`` (a part or ``sweep.parquet``): a one-line OutputError when they are
+    not a sweep's rows (no whole ``run`` in 0 .. runs - 1, no ``status``), or, unless
+    ``resumable`` (--resume runs a truncated file's runs again), not readable Parquet.
+    A KeyError, an ArrowInvalid or rows of run -1 and 99 before (issue 23's fuzz tests)."""
+    import pandas as pd
+
+    try:
+        frame = pd.read_parquet(p)
+    except Exception as exc:  # pyarrow's ArrowInvalid, OSError, ...
+        if resumable:
+            return None
+        raise OutputError(
+            f"{shown}: not readable Parquet ({type(exc).__name__}; truncated?); valid: the "
+            "rows `stance sweep` wrote (--resume runs a truncated file's runs again)"
+        ) from None
+    why = ""
+    if "run" not in frame or "status" not in frame:
+        why = f"no {'run' if 'run' not in frame else 'status'} column"
+    elif len(frame) and not pd.api.types.is_integer_dtype(frame["run"]):
+        why = f"its run column holds {frame['run'].dtype}, not whole numbers"
+    elif len(frame) and n_runs is not None and not frame["run"].between(0, n_runs - 1).all():
+        bad = frame.loc[~frame["run"].between(0, n_runs - 1), "run"].iloc[0]
+        why = f"a row of run {bad}, the sweep has runs 0 .. {n_runs - 1}"
+    elif len(frame) and not frame["status"].isin(STATUSES).all():
+        bad = frame.loc[~frame["status"].isin(STATUSES), "status"].iloc[0]
+        why = f"a row of status {_brief_value(bad)}; valid statuses: {', '.join(STATUSES)}"
+    if why:
+        raise OutputError(
+            f"{shown}: not a sweep's rows ({why}); valid: the rows `stance sweep` wrote, or "
+            "start the sweep again in a new --out"
+        )
+    return frame
+
+
+def _brief_value(x: Any) -> str:
+    r = repr(x.item() if hasattr(x, "item") and getattr(x, "ndim", 1) == 0 else x)
+    return r if len(r) <= 40 else r[:37] + "..."
+
+
+def read_rows(folder: Path, files: list[str] | None = None, n_runs: int | None = None):
+    """The rows of a sweep folder: ``sweep.parquet`` and the parts after it, one per run;
+    a file that is not a sweep's rows is a one-line OutputError naming it."""
     import pandas as pd
 
     names = files if files is not None else sorted(os.listdir(folder))
-    parts = [f for f in names if f.startswith("part-") and f.endswith(".parquet")]
-    frames = (
-        [pd.read_parquet(folder / RESULTS)]
-        if RESULTS in names and (folder / RESULTS).is_file()
-        else []
-    )
-    frames += [pd.read_parquet(folder / f) for f in sorted(parts) if (folder / f).is_file()]
+    parts = [f for f in names if _is_part(f)]
+    wanted = [RESULTS] if RESULTS in names else []
+    frames = [
+        _rows_of(folder / f, n_runs, str(folder / f))
+        for f in wanted + sorted(parts)
+        if (folder / f).is_file()
+    ]
     if not frames:
         return pd.DataFrame({"run": pd.Series([], dtype="int64")})
     frame = (
@@ -296,7 +382,63 @@ def read_results(folder: str | os.PathLike[str]):
     p = Path(folder)
     if read_marker(p) is None or not (p / DEFINITION).is_file():
         raise OutputError(f"{folder}: not a stance sweep folder (no {MARKER} and {DEFINITION})")
-    return read_rows(p)
+    return read_rows(p, n_runs=_stated_runs(p))
+
+
+def _stated_runs(p: Path) -> int | None:
+    """The run count of sweep.json when its definition makes that many runs; None where
+    sweep.json is damaged (the rows are then read without the range check: a reader still
+    gets the rows of a folder whose definition was lost)."""
+    try:
+        return _run_count(_definition_doc(p, p), p / DEFINITION)
+    except OutputError:
+        return None
+
+
+def check_kept(
+    frame: Any, columns: list[str], runs: list[tuple[Any, ...]], needed: list[str], where: Path
+) -> None:
+    """The rows ``--resume`` keeps are this sweep's: each one's axis values are its run's,
+    and a run that went (``ok``) has the ``needed`` columns of this sweep's kind (check,
+    simulation). Rows of another sweep's file, or of a definition changed by hand, were
+    kept as this sweep's, or ended the report in a KeyError (issue 23's fuzz tests)."""
+    if not len(frame):
+        return
+    missing = [c for c in columns if c not in frame]
+    if not missing and (frame["status"] == "ok").any():
+        missing = [c for c in needed if c not in frame]
+    if missing:
+        raise OutputError(
+            f"--resume: {where}: its rows have no {missing[0]!r} column, which this sweep's "
+            "rows have; valid: the folder this sweep wrote (another sweep's file?), or a new "
+            "--out"
+        )
+    names = list(frame.columns)
+    for row in frame.itertuples(index=False, name=None):
+        r = dict(zip(names, row, strict=True))
+        i = int(r["run"])
+        for c, v in zip(columns, runs[i], strict=True):
+            got = r[c]
+            if not _same(got, v):
+                raise OutputError(
+                    f"--resume: {where}: the row of run {i} has {c} = {_brief_value(got)}, this "
+                    f"sweep's run {i} has {c} = {_brief_value(v)}; valid: the rows this sweep "
+                    "wrote (another sweep's file?), or a new --out"
+                )
+
+
+def _same(got: Any, want: Any) -> bool:
+    """A value read back from Parquet is the run's value (NaN is NaN)."""
+    import numpy as np
+    import pandas as pd
+
+    try:
+        na = pd.isna(got), pd.isna(want)
+        if all(isinstance(x, bool | np.bool_) for x in na) and na[0] and na[1]:
+            return True
+        return bool(got == want)
+    except (TypeError, ValueError):  # an array, or a type without ==
+        return False
 
 
 def _first_difference(a: Any, b: Any, where: str = "") -> str:
