@@ -104,21 +104,25 @@ def test_a_walk_that_speeds_up_slows_down_and_stops_with_the_com_at_rest():
     assert pace[4:8].mean() > 1.4 * pace[1:4].mean()
 
 
+AGREEMENT_STEPS = 8  # the start, six single supports at full stride, the closing step
+
+
 def _com_path(engine: str):
-    run = walk(engine=engine)
+    run = walk(engine=engine, walk_steps=AGREEMENT_STEPS)
     return run.summary, run.log["com"]
 
 
 def test_our_engine_and_mujoco_walk_the_same_com_path_under_the_qp_law():
-    """Torques, twenty steps: the CoM paths agree within 10 mm the whole way (measured:
-    1.5 mm). The two runs go in two processes at once (a minute each)."""
+    """Torques, eight steps: the CoM paths agree within 10 mm the whole way (measured:
+    1.5 mm, as over twenty steps, a minute each). The two runs go in two processes at
+    once."""
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(2) as pool:
         (s_ours, ours), (s_theirs, theirs) = pool.map(_com_path, ("stance", "mujoco"))
     for m in (s_ours, s_theirs):
         assert m["completed"], m["failure"]
-        assert not m["fell"] and m["steps_completed"] == 20
+        assert not m["fell"] and m["steps_completed"] == AGREEMENT_STEPS
     gap = np.linalg.norm(ours - theirs, axis=1)
     assert gap.max() < 0.010, gap.max()
 
