@@ -279,6 +279,13 @@ def _set(tag: str, name: str, child: str, key: str, value: str):
     return edit
 
 
+def _rename(tag: str, name: str, to: str):
+    def edit(root: ET.Element) -> None:
+        next(e for e in root.iter(tag) if e.get("name") == name).set("name", to)
+
+    return edit
+
+
 FOUND = [  # (id, URDF edit, feet frames, what the one line says)
     ("com-at-1e300", _set("link", "base", "inertial/origin", "xyz", "1e300 0 0.05"), None,
      "link 'base': inertial origin xyz='1e300 0 0.05'; valid: 3 finite numbers, each within "
@@ -293,6 +300,8 @@ FOUND = [  # (id, URDF edit, feet frames, what the one line says)
     ("leg-hung-from-a-leg", _set("joint", "l_hip", "parent", "link", "r_thigh"), None,
      "foot 'right': its leg (frame 'r_sole', joint 'r_ankle') shares joint 'r_hip' with the "
      "leg of foot 'left'"),  # loaded: the right hip moved both legs
+    ("foot-frame-a-link-and-a-joint", _rename("joint", "l_sole_fix", "l_sole"), None,
+     "frame 'l_sole' names 2 frames of the URDF"),  # Pinocchio's ValueError: several frames
 ]  # fmt: skip
 
 

@@ -150,13 +150,27 @@ def _build(rf: RobotFile, text: str, changed: bool) -> pin.Model:
         ) from None
 
 
+def _one_frame(model: pin.Model, name: str, what: str) -> int:
+    """The id of the one frame called ``name``: a URDF may give a link and a joint one name
+    (its two namespaces), and Pinocchio then has two frames of it, so a foot named by it
+    would be either."""
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(ids) > 1:
+        kinds = " and ".join(sorted({str(model.frames[i].type).split(".")[-1] for i in ids}))
+        raise DescriptionError(
+            f"{what} {name!r} names {len(ids)} frames of the URDF ({kinds}: a link and a "
+            "joint of that name); valid: a name that only one link or joint has"
+        )
+    return ids[0]
+
+
 def _add_foot(model: pin.Model, spec: FootSpec, source: str) -> UrdfFoot:
     where = f"{source}: foot {spec.name!r}"
     if not model.existFrame(spec.frame):
         raise DescriptionError(
             f"{where}: frame {spec.frame!r} is not in the URDF; valid: a link or joint name"
         )
-    fr = model.frames[model.getFrameId(spec.frame)]
+    fr = model.frames[_one_frame(model, spec.frame, f"{where}: frame")]
     jid = fr.parentJoint
     if jid <= 1:
         raise DescriptionError(
@@ -189,7 +203,7 @@ def _add_foot(model: pin.Model, spec: FootSpec, source: str) -> UrdfFoot:
         raise DescriptionError(
             f"{where}: contact_frame {contact!r} is not in the URDF; valid: a link or joint name"
         )
-    cf = model.frames[model.getFrameId(contact)]
+    cf = model.frames[_one_frame(model, contact, f"{where}: contact_frame")]
     if cf.parentJoint != jid:
         raise DescriptionError(
             f"{where}: contact_frame {contact!r} is not on the link of {spec.frame!r}; valid: "
