@@ -1,12 +1,24 @@
-"""Shared fixtures: the embedded Bioloid, the paper's initial posture, seeded randomness."""
+"""Shared fixtures: the embedded Bioloid, the paper's initial posture, seeded randomness.
+
+The property tests (hypothesis) draw the same cases on every run and machine: a suite that
+passes passes again (issue 22), and a case that fails is seen by everyone. A hunt for new
+cases draws at random: ``STANCE_FUZZ_RANDOM=1``, with ``STANCE_FUZZ_EXAMPLES=N`` for more
+of them (README, "Development").
+"""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
+from hypothesis import settings
 
 from paper_constants import PAPER_Q0
 from stance.model.build import RobotModel
+
+settings.register_profile("stance", derandomize=os.environ.get("STANCE_FUZZ_RANDOM") != "1")
+settings.load_profile("stance")
 
 
 @pytest.fixture(scope="session")
