@@ -176,9 +176,11 @@ def test_a_walks_folder_passes_the_check(tmp_path, capsys) -> None:
     """A walk's arrays, meta (its plan) and summary (its own entries) are what the check
     expects, as the paper run's are (every test above starts from one)."""
     out = tmp_path / "walk"
-    assert main(["walk", "--steps", "2", "--out", str(out), "--no-figures", "--quiet"]) == 0
+    argv = ["walk", "--steps", "2", "--duration", "0.4", "--out", str(out), "--no-figures"]
+    assert main([*argv, "--quiet"]) == 0  # 0.4 s of it: the walk's plan, arrays and entries
     run = load_run(out)
-    assert run.log.meta["motion"] == "walk" and len(run.log) > 1000
+    assert run.log.meta["motion"] == "walk" and len(run.log) == 401
+    assert run.log.meta["plan"]["steps"] and "steps_planned" in run.summary
 
 
 # ----------------------------------------------------------------------------- fuzz

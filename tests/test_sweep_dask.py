@@ -164,7 +164,7 @@ def test_a_run_that_kills_its_worker_each_time_is_a_lost_row(cluster, tmp_path, 
 
 
 def _slow_crash_on_run_1(job, batch):
-    time.sleep(0.5)  # long enough that the worker's other thread is mid-run at the crash
+    time.sleep(0.3)  # long enough that the worker's other thread is mid-run at the crash
     return _crash_on_run_1(job, batch)
 
 
