@@ -250,7 +250,12 @@ def test_calibrate_whose_input_ends_writes_nothing(
     assert not out.exists() and list(tmp_path.iterdir()) == []
 
 
+HANG_GUARD_S = 120.0  # [s] "done" is typed only after teach returned, or after this
+
+
 def test_teach_watches_while_it_waits_for_a_command(capsys, emulator, monkeypatch, tmp_path):
+    """The load is pushed while teach waits for a line that comes only once teach has
+    returned: a teach that does not watch waits for that line (exit 0, or the guard)."""
     import os
     import sys
     import threading
@@ -265,7 +270,7 @@ def test_teach_watches_while_it_waits_for_a_command(capsys, emulator, monkeypatc
     def later() -> None:
         time.sleep(0.3)
         emulator.inject("load", 13, value=0.95)  # pushed while nobody types
-        ended.wait(4.0)
+        ended.wait(HANG_GUARD_S)  # set when teach returned; the guard only ends a hang
         try:
             writer.write("done\n")  # a teach that does not watch ends here, exit 0
             writer.close()
@@ -275,14 +280,11 @@ def test_teach_watches_while_it_waits_for_a_command(capsys, emulator, monkeypatc
     thread = threading.Thread(target=later, daemon=True)
     thread.start()
     monkeypatch.setattr(sys, "stdin", reader)
-    start = time.monotonic()
     rc = main(["robot", "teach", "--port", emulator.port, "--poses", str(tmp_path / "p.toml")])
-    elapsed = time.monotonic() - start
     _, err = capsys.readouterr()
     ended.set()
     thread.join()
     assert rc == 1 and "teach stopped: servo ID 13 (r_knee) carries 95% of full torque" in err
-    assert elapsed < 3.0  # found while waiting: 3 reads at 0.2 s after the push
     reader.close()
 
 
