@@ -4,8 +4,13 @@ bound follows the servo's own Torque Limit)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -321,31 +326,37 @@ def test_one_corrupted_instruction_is_retried_as_the_docs_say(
     assert "servo ID 8 (l_hip_yaw) received a corrupted instruction" in retried
 
 
-def test_a_suspended_process_is_named_as_the_cause(
-    emulator, write_trajectory, tmp_path, full_rate
-) -> None:
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    path = write_trajectory(duration=3.0, rate=full_rate)
+@contextlib.contextmanager
+def _play_in_a_child(emulator, path, rate, log, packets: int, **pipes):
+    """``stance robot play`` in a child process, yielded once the emulator has had
+    ``packets`` goal packets (a play under way); killed on the way out if still running."""
     cmd = [sys.executable, "-m", "stance.cli", "robot", "play", str(path), "--port",
-           emulator.port, "--rate", str(full_rate), "--log", str(tmp_path / "log.csv")]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+           emulator.port, "--rate", str(rate), "--log", str(log)]  # fmt: skip
+    proc = subprocess.Popen(cmd, **pipes)
     try:
-        deadline = time.monotonic() + 20.0
-        while emulator.status()["goal_packets"] < BEFORE_PLAY + 10:
+        deadline = time.monotonic() + 20.0  # [s] only a hang's guard
+        while emulator.status()["goal_packets"] < packets:
             assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.01)
-        proc.send_signal(signal.SIGSTOP)
-        time.sleep(0.6)
-        proc.send_signal(signal.SIGCONT)
-        _, err = proc.communicate(timeout=30)
+            time.sleep(0.005)
+        yield proc
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_a_suspended_process_is_named_as_the_cause(
+    emulator, write_trajectory, tmp_path, full_rate
+) -> None:
+    path = write_trajectory(duration=3.0, rate=full_rate)
+    pipes = dict(stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    with _play_in_a_child(
+        emulator, path, full_rate, tmp_path / "log.csv", BEFORE_PLAY + 10, **pipes
+    ) as proc:
+        proc.send_signal(signal.SIGSTOP)
+        time.sleep(0.6)
+        proc.send_signal(signal.SIGCONT)
+        _, err = proc.communicate(timeout=30)
     assert proc.returncode == 1, err
     assert re.search(r"late \(> max 250 ms\); stopped: the process was suspended \(Ctrl-Z "
                      r"or SIGSTOP\) and continued", err), err  # fmt: skip
@@ -357,26 +368,11 @@ def test_a_suspended_process_is_named_as_the_cause(
 def test_after_sigkill_the_temporary_log_holds_every_row_sent(
     emulator, write_trajectory, tmp_path, full_rate
 ) -> None:
-    import signal
-    import subprocess
-    import sys
-    import time
-
     path = write_trajectory(duration=3.0, rate=full_rate)
-    cmd = [sys.executable, "-m", "stance.cli", "robot", "play", str(path), "--port",
-           emulator.port, "--rate", str(full_rate), "--log", str(tmp_path / "log.csv")]  # fmt: skip
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 20.0
-        while emulator.status()["goal_packets"] < 16:
-            assert proc.poll() is None and time.monotonic() < deadline
-            time.sleep(0.005)
+    pipes = dict(stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    with _play_in_a_child(emulator, path, full_rate, tmp_path / "log.csv", 16, **pipes) as proc:
         proc.send_signal(signal.SIGKILL)
         proc.wait(timeout=10)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
     sent = emulator.status()["goal_packets"]
     (tmp,) = tmp_path.glob(".log.csv.tmp-*")
     lines = tmp.read_text().splitlines()

@@ -95,9 +95,8 @@ def load_log(path: Path) -> RunLog:
     _headers(path)
     try:
         log = RunLog.load(path)  # meta's JSON errors are ValueErrors
-    except (OSError, EOFError, ValueError, KeyError, RecursionError) as exc:
-        raise StanceError(f"{path}: not a readable run log (.npz): {exc}") from None
-    except (zipfile.BadZipFile, zlib.error) as exc:
+    except (OSError, EOFError, ValueError, KeyError, RecursionError, zipfile.BadZipFile,
+            zlib.error) as exc:  # fmt: skip
         raise StanceError(f"{path}: not a readable run log (.npz): {exc}") from None
     check_log(log, path)
     return log
