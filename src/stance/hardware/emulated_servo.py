@@ -140,6 +140,20 @@ class EmulatedServo:
     def advance(self, now: float) -> None:
         """Move, load and heat the servo until ``now`` [s]."""
         dt, self.t = max(0.0, now - self.t), now
+        speed, load = self._move(dt)
+        self._store(p.FIELDS["present_speed"], speed)
+        self._store(p.FIELDS["present_load"], load)
+        if self.sag:
+            self.volts = max(0.0, self.volts - self.sag * dt)
+            self._store(p.FIELDS["present_voltage"], int(round(10 * self.volts)))
+        self._heat(dt)
+        if self._conditions() & self.get("shutdown"):  # Alarm Shutdown: torque off, and stays
+            self._store(p.FIELDS["torque_limit"], 0)
+        self._sync_present()
+
+    def _move(self, dt: float) -> tuple[int, int]:
+        """The horn's motion over ``dt`` [s] (kinematic): (Present Speed, Present Load) words.
+        The physics twin (:mod:`stance.hardware.physics_twin`) replaces it."""
         goal = self.get("goal_position")
         err = goal - self.pos
         active = self.driving()
@@ -160,15 +174,7 @@ class EmulatedServo:
                 speed = min(1023, int(round(v / self.motion.ticks_per_speed_unit)))
                 speed |= 0x400 if err < 0 else 0  # bit 10: CW (decreasing position)
             self.pos = new
-        self._store(p.FIELDS["present_speed"], speed)
-        self._store(p.FIELDS["present_load"], self._load_word(goal - self.pos))
-        if self.sag:
-            self.volts = max(0.0, self.volts - self.sag * dt)
-            self._store(p.FIELDS["present_voltage"], int(round(10 * self.volts)))
-        self._heat(dt)
-        if self._conditions() & self.get("shutdown"):  # Alarm Shutdown: torque off, and stays
-            self._store(p.FIELDS["torque_limit"], 0)
-        self._sync_present()
+        return speed, self._load_word(goal - self.pos)
 
     def _load_word(self, err: float) -> int:
         if not self.driving():

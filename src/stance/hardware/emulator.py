@@ -109,6 +109,9 @@ class BusStats:
 class AxBusModel:
     """The servos on one bus, fed with bytes, answering with timed status packets."""
 
+    servo_type: type[EmulatedServo] = EmulatedServo  # the physics twin's servos are others
+    behind = False  # the physics twin's simulation lags the bus time: serve without waiting
+
     def __init__(
         self,
         positions: dict[int, int],
@@ -136,7 +139,7 @@ class AxBusModel:
 
     def reset(self, now: float = 0.0) -> None:
         """Power-cycle: fresh servos at their initial positions, logs and faults cleared."""
-        self.servos = [EmulatedServo(i, pos, self.motion, now) for i, pos in self.initial.items()]
+        self.servos = [self.servo_type(i, pos, self.motion, now) for i, pos in self.initial.items()]
         self.buffer = bytearray()
         self.buffer_t = now
         self.wire = now  # [s] when the emulated wire is free again
@@ -146,6 +149,10 @@ class AxBusModel:
         self.pending_faults: list[Fault] = []
         self._goal_taken = False
         self.unplugged = False  # an "unplug" fault: the server closes the port
+
+    def advance_to(self, now: float) -> None:
+        """Bring the servos' world up to ``now`` [s] between packets (the physics twin steps
+        its simulation here); the kinematic servos move when they are read or written."""
 
     def servo(self, servo_id: int) -> EmulatedServo:
         for s in self.servos:

@@ -44,6 +44,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from stance.errors import Terminated
 from stance.hardware.emulator import AxBusModel, Fault, GoalRecord
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.session import servo_description
@@ -67,6 +68,7 @@ class PtyServer:
         self.attached = False
         self.dropped = 0  # reply bytes the host's buffer had no room for
         self.stop_requested = False  # set by a control "stop" request
+        self.idle = 0.05  # [s] the longest wait for a byte while a host is attached
 
     def plug(self) -> None:
         """A new pseudo-terminal (at start, and after an ``unplug`` fault on reset)."""
@@ -122,15 +124,16 @@ class PtyServer:
         """Run until ``should_stop()``; with ``control``, answer its requests in between."""
         while not (self.stop_requested or should_stop()):
             now = time.monotonic()
+            self.model.advance_to(now)  # the physics twin: its simulation to the bus time
             self.pump(now)
             if control is not None:
                 control.poll(self)
-            if self.busy(now):
+            if self.busy(now) or self.model.behind:
                 continue
             fds = [self.master] if self.attached and self.master >= 0 else []
             if control is not None:
                 fds.append(control.fd_in)
-            timeout = 0.05 if self.attached or self.master < 0 else 0.002
+            timeout = self.idle if self.attached or self.master < 0 else 0.002
             select.select(fds, [], [], timeout)
 
 
@@ -173,9 +176,11 @@ class ControlChannel:
 def handle_request(server: PtyServer, req: dict[str, Any]) -> dict[str, Any]:
     """Answer one control request (see the module docstring)."""
     model, now, op = server.model, time.monotonic(), req.get("op")
+    twin = getattr(model, "twin", None)
     if op == "status":
         st = model.stats
         return {
+            **({"twin": twin.timing(), "fell": twin.touch_other} if twin is not None else {}),
             "ok": True,
             "port": server.port,
             "goal_packets": st.goal_packets,
@@ -200,9 +205,11 @@ def handle_request(server: PtyServer, req: dict[str, Any]) -> dict[str, Any]:
             value=float(req.get("value", 0.0)),
         )
         model.inject(fault, now)
+        getattr(model, "refresh", lambda: None)()  # the twin reads its tables again
         return {"ok": True}
     if op == "clear_faults":
         model.clear_faults()
+        getattr(model, "refresh", lambda: None)()  # the twin reads its tables again
         return {"ok": True}
     if op == "reset":
         model.reset(now)
@@ -214,6 +221,7 @@ def handle_request(server: PtyServer, req: dict[str, Any]) -> dict[str, Any]:
         return {"ok": True, "port": server.port}
     if op == "set":
         model.servo(int(req["id"])).set(req["field"], int(req["value"]))
+        getattr(model, "refresh", lambda: None)()  # the twin reads its tables again
         return {"ok": True}
     if op == "table":
         s = model.servo(int(req["id"]))
@@ -250,8 +258,12 @@ class EmulatorProcess:
         realtime: bool = False,
         supply_voltage: float | None = None,
         spin: float = 0.0,
+        extra: Sequence[str] = (),
+        stop_timeout: float = 2.0,
     ):
-        cmd = [sys.executable, "-m", "stance.hardware.emulator_server", "--control"]
+        """``extra``: more options (``--physics``); ``stop_timeout`` [s]: :meth:`close`'s wait."""
+        self.stop_timeout = stop_timeout
+        cmd = [sys.executable, "-m", "stance.hardware.emulator_server", "--control", *extra]
         cmd += ["--spin-ms", str(spin * 1000.0)]
         if robot is not None:
             cmd += ["--robot", str(robot)]
@@ -331,7 +343,7 @@ class EmulatorProcess:
             except (RuntimeError, BrokenPipeError, OSError):
                 pass
             try:
-                self.proc.wait(timeout=2)
+                self.proc.wait(timeout=self.stop_timeout)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
@@ -408,10 +420,29 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--control", action="store_true", help="JSON-lines control on stdin/stdout (for tests)"
     )
+    g = parser.add_argument_group("physics twin (stance.hardware.physics_twin)")
+    # fmt: off
+    g.add_argument("--physics", action="store_true", help="the servos drive the robot "
+                   "simulated in MuJoCo; byte timing on; a run folder is written at the end")
+    g.add_argument("--scenario", default="walk", help="scenario (TOML or shipped name): "
+                   "floor, MuJoCo settings, start posture (default: walk)")
+    g.add_argument("--start-pose", default=None, metavar="FILE.csv",
+                   help="start in the first row of this joint trajectory")
+    g.add_argument("--out", default="runs/twin", help="the run folder written at the end")
+    g.add_argument("--linger", type=float, default=1.0, metavar="S", help="end S s after "
+                   "the host that wrote to the servos closes the port (default 1)")
+    g.add_argument("--stay", action="store_true", help="do not end when the host leaves")
+    # fmt: on
 
 
 def run(args: argparse.Namespace) -> int:
     """Serve until Ctrl-C (or a ``stop`` request with ``--control``)."""
+    if args.physics:
+        from stance.hardware.twin_log import run_twin
+
+        return run_twin(args)
+    if args.start_pose or args.stay:
+        raise ValueError(f"{'--start-pose' if args.start_pose else '--stay'}: only with --physics")
     desc = servo_description(args.robot)
     smap = ServoMap.from_description(desc)
     assert desc.servo_bus is not None
@@ -448,12 +479,17 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _terminated(signum: int, frame: object) -> None:
+    raise Terminated(signum)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m stance.hardware.emulator_server")
     add_arguments(parser)
     args = parser.parse_args(argv)
     if args.control:  # the parent decides when we stop; Ctrl-C in its terminal is for it
         signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _terminated)
     return run(args)
 
 

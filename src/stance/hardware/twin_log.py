@@ -1,0 +1,289 @@
+"""``stance robot emulate --physics``: the command, and the run folder of the physics twin (:mod:`stance.hardware.physics_twin`): ``log.npz`` in
+the simulator's RunLog format and ``summary.json``, so that ``stance compare`` and
+``stance view`` read it beside a planned run of ``stance walk`` or ``stance simulate``.
+
+The log's rows are every ``log_every`` simulation steps (meta ``dt`` is their spacing).
+What the twin has no counterpart for is NaN: the controller's foot errors, sigma_min and
+damping, the contact errors (no contact is imposed). Measured instead of planned:
+
+* ``contact_active``: a foot whose sole carries more than :data:`CONTACT_FORCE` of the
+  weight; the phases (meta ``phases``) and the support polygon change when that set does,
+  so ``zmp_margin`` is the ZMP's margin in the support the robot really has;
+* ``torso_ref``: the torso's start (the twin follows no torso plan);
+* ``joint_ref`` and ``servo_goal``: the goals the host wrote [rad].
+
+The summary is :func:`stance.run.summary.summarize`'s, plus the walk's headline entries
+computed the walk's way (:func:`stance.walk.metrics.fall_time`,
+:func:`~stance.walk.metrics.limits_exceeded`): ``fell``, ``fall_time``, ``fall_reason``,
+``distance_m`` (the torso's travel in the floor plane until the fall or the end),
+``speed_mps`` (that over the time from the first goal written to the fall or the end),
+``zmp_min_margin_m_per_phase`` (single, double support by the measured contacts, before
+any fall), and ``twin``: the lockstep's measured rate and lag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from stance.errors import OptionError, Terminated, clear_signals
+from stance.hardware.physics_twin import IDLE_WAKE, PhysicsBusModel, Twin, twin_setup
+from stance.hardware.servo_map import ServoMap
+from stance.legs import leg_extension_placed
+from stance.outputs import atomic_folder, check_output_folder
+from stance.rotations import matrix_to_rpy
+from stance.run.events import Event, derive_events
+from stance.run.recorder import Recorder
+from stance.run.summary import summarize
+from stance.runlog import RunLog
+from stance.scenario import load_scenario
+from stance.walk.metrics import fall_time, limits_exceeded
+from stance.zmp import signed_margin, sole_corners_placed, zmp_from_contacts
+
+CONTACT_FORCE = 0.02  # of the weight: a sole carrying more is on the floor
+FELL = "a part other than a sole touches the floor (fell)"
+KIND = "emulate"  # the command a twin's run folder is marked with
+NAN_KEYS = ("foot_err", "contact_err", "contact_vel", "sigma_min", "damping", "ref_sigma_min")
+
+
+def twin_log(twin: Twin) -> RunLog:
+    """The twin's rows as a RunLog (see the module docstring)."""
+    setup, rows, robot = twin.setup, twin.rows, twin.robot
+    n_rows = len(rows["t"])
+    spacing = twin.dt * twin.log_every
+    s = replace(setup.scenario, dt=spacing, duration=float(rows["t"][-1]))
+    rec = Recorder(replace(setup, scenario=s), n_rows)
+    A, feet, floor_z = rec.A, setup.feet, s.floor_z
+    for key in NAN_KEYS:
+        A[key][:] = np.nan
+    threshold = CONTACT_FORCE * robot.total_mass * 9.81
+    active: tuple[str, ...] = ()
+    for k in range(n_rows):
+        t, q, W = rows["t"][k], rows["q"][k], rows["W"][k]
+        now = tuple(f for i, f in enumerate(feet) if W[i, 2] > threshold)
+        if (now and now != active) or k == 0:
+            rec.start_phase(t, now or feet, q)  # none down at t = 0: the start posture's
+            for f in now:
+                if f not in active and k > 0:
+                    rec.touch_down(f, q)
+            active = now
+        A["t"][k], A["q"][k], A["v"][k], A["tau"][k] = t, q, rows["v"][k], rows["tau"][k]
+        A["q_paper"][k] = robot.q_to_paper(q)
+        A["wrenches"][k] = W
+        pin.framesForwardKinematics(robot.model, robot.data, q)
+        pts = np.array([robot.data.oMf[robot.feet[f].contact_frame].translation for f in feet])
+        zmp = zmp_from_contacts(pts, W, floor_z)
+        A["zmp"][k] = zmp
+        A["com"][k] = pin.centerOfMass(robot.model, robot.data, q, False)
+        A["zmp_margin"][k] = signed_margin(zmp, rec.polygon, rec.edges) if now else np.nan
+        A["torso_pos"][k] = q[:3]
+        A["torso_rpy"][k] = matrix_to_rpy(pin.Quaternion(q[3:7]).toRotationMatrix())
+        A["torso_ref"][k] = rec.torso_start
+        corners = sole_corners_placed(robot, rec.sole_local)
+        for i, f in enumerate(feet):
+            A["contact_active"][k, i] = f in now
+            A["leg_extension"][k, i] = leg_extension_placed(robot, setup.geoms[f])
+            A["sole_height"][k, i] = corners[f][:, 2] - floor_z
+            d = corners[f][:, :2] - rec.corners_ref[f][:, :2]
+            A["sole_slip"][k, i] = np.linalg.norm(d, axis=1).max()
+        A["phase"][k] = len(rec.phases) - 1
+        A["joint_ref"][k] = A["servo_goal"][k] = rows["goal"][k]
+        A["servo_saturated"][k] = rows["sat"][k]
+    rec.goals_recorded = True
+    rec.finish(n_rows)
+    meta: dict[str, Any] = {
+        "motion": "played on the physics twin",
+        "law": "none: AX-12A servos tracking the goals written on the bus",
+        "engine_settings": twin.engine.settings(),
+        "servo_max_torque": float(twin.params.max_torque),
+        "twin": twin.timing(),
+    }
+    return rec.log(n_rows, meta)
+
+
+def _fall(log: RunLog, twin: Twin) -> tuple[float | None, str | None]:
+    """(when the robot fell [s], why), the walk's criteria (:func:`fall_time`) or a part
+    other than a sole on the floor (what halts our MuJoCo engine's run)."""
+    if twin.touch_other is None:
+        return fall_time(log, twin.robot, None)
+    cut = int(np.searchsorted(log["t"], twin.touch_other + 1e-12))
+    head = {key: log[key][:cut] for key in ("t", "torso_pos", "torso_rpy")}
+    return fall_time(head, twin.robot, FELL)
+
+
+def walk_entries(log: RunLog, twin: Twin) -> dict[str, Any]:
+    """The walk's headline entries of the summary (see the module docstring)."""
+    t = log["t"]
+    t_fall, why = _fall(log, twin)
+    t_ok = float(t[-1]) if t_fall is None else t_fall
+    end = min(int(np.searchsorted(t, t_ok - 1e-12)), len(t) - 1)
+    distance = float(np.linalg.norm(log["torso_pos"][end, :2] - log["torso_pos"][0, :2]))
+    start = twin.first_write if twin.first_write is not None else 0.0
+    speed = distance / (t_ok - start) if t_ok > start else 0.0
+    n_active = log["contact_active"].sum(axis=1)
+    margins: dict[str, float | None] = {}
+    for kind, mask in (("single", n_active == 1), ("double", n_active >= 2)):
+        m = mask & (t <= t_ok) & np.isfinite(log["zmp_margin"])
+        margins[kind] = float(log["zmp_margin"][m].min()) if m.any() else None
+    exceeded = limits_exceeded(log, twin.robot, t_ok)
+    return {
+        "fell": t_fall is not None,
+        "fall_time": t_fall,
+        "fall_reason": why,
+        "distance_m": distance,
+        "speed_mps": speed,
+        "zmp_min_margin_m_per_phase": margins,
+        "within_limits": not exceeded,
+        "limits_exceeded": exceeded,
+    }
+
+
+def twin_run(twin: Twin, ended_by: str, wall: float) -> tuple[RunLog, dict[str, Any]]:
+    """The log and summary.json of the twin's run."""
+    log = twin_log(twin)
+    walk = walk_entries(log, twin)
+    ending = None
+    if walk["fell"]:
+        ending = Event(walk["fall_time"], "fall", f"t = {walk['fall_time']:.4f} s: {FELL}")
+    events = derive_events(log, ending)
+    s = replace(twin.setup.scenario, dt=float(log.meta["dt"]), duration=float(log["t"][-1]))
+    extra = {
+        "ended_by": ended_by,
+        "initial_posture": twin.setup.posture,
+        "settle": twin.settle,
+        "twin": twin.timing(),
+        "mujoco": twin.engine.settings(),
+        **walk,
+    }
+    failure = walk["fall_reason"] if walk["fell"] else None
+    stats = summarize(log, s, events, not walk["fell"], failure, wall, "physics twin",
+                      twin.setup.projection, extra)  # fmt: skip
+    summary = stats.to_dict()
+    summary["law"] = log.meta["law"]  # not the scenario's: no law runs
+    return log, summary
+
+
+def write_twin_run(
+    twin: Twin, out: str | Path, ended_by: str, wall0: float, overwrite: bool = False
+) -> dict[str, Any]:
+    """Write ``out``/log.npz and summary.json (atomically, :func:`atomic_folder`); returns
+    the summary."""
+    log, summary = twin_run(twin, ended_by, time.monotonic() - wall0)
+    with atomic_folder(out, KIND, overwrite=overwrite) as tmp:
+        log.save(tmp / "log.npz")
+        with open(tmp / "summary.json", "w") as fh:
+            json.dump(summary, fh, indent=2, default=_json_default)
+            fh.write("\n")
+    return summary
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, np.floating | np.integer | np.bool_):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(type(x))
+
+
+def describe(summary: dict[str, Any]) -> str:
+    """A few lines for the terminal."""
+    tw = summary["twin"]
+    fell = (
+        f"fell at t = {summary['fall_time']:.3f} s ({summary['fall_reason']})"
+        if summary["fell"]
+        else "did not fall"
+    )
+    return (
+        f"twin: {summary['t_end']:.2f} s simulated, {fell}; distance "
+        f"{summary['distance_m']:.3f} m, speed {summary['speed_mps']:.3f} m/s\n"
+        f"twin: physics at {tw['rate_x_real_time']:.1f} x real time, lag max "
+        f"{tw['lag_max_s'] * 1e3:.1f} ms ({tw['catch_ups_lagging']} of {tw['catch_ups']} "
+        "catch-ups more than 5 steps behind)"
+    )
+
+
+# ----------------------------------------------------------------------------- the command
+
+
+def check_twin_arguments(args: argparse.Namespace) -> None:
+    """Bad options, one line each (exit 2), before anything starts."""
+    if not (math.isfinite(args.linger) and args.linger >= 0):
+        raise OptionError(f"--linger {args.linger:g}: valid: a time >= 0 [s]")
+
+
+def run_twin(args: argparse.Namespace) -> int:
+    """Serve the twin's bus until the host leaves (``--linger``), Ctrl-C, SIGTERM or a
+    control ``stop``; then write the run folder."""
+    from stance.hardware.emulator_server import ControlChannel, PtyServer, parse_fault
+    from stance.hardware.session import servo_description
+    from stance.hardware.trajectory_file import load_joint_trajectory
+
+    wall0 = time.monotonic()
+    check_twin_arguments(args)
+    desc = servo_description(args.robot)
+    smap = ServoMap.from_description(desc)
+    assert desc.servo_bus is not None
+    volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage
+    faults = [parse_fault(s) for s in args.fault]
+    check_output_folder(args.out, KIND)
+    s = load_scenario(args.scenario)
+    if args.robot is not None:
+        s = s.with_overrides(robot=args.robot)
+    start = None
+    if args.start_pose is not None:
+        start = load_joint_trajectory(args.start_pose, desc.joint_names).q[0]
+    setup = twin_setup(s, start)
+    model = PhysicsBusModel(setup, smap, volts, now=time.monotonic())
+    for f in faults:
+        try:
+            model.inject(f, time.monotonic())
+        except KeyError:
+            raise OptionError(f"--fault: no servo with ID {f.servo_id} on this robot") from None
+    model.refresh()
+    server = PtyServer(model, spin=args.spin_ms / 1000.0)
+    server.idle = IDLE_WAKE
+    control = ControlChannel(sys.stdin.fileno(), sys.stdout.fileno()) if args.control else None
+    say = sys.stderr if control is not None else sys.stdout
+    if control is not None:
+        control.send({"port": server.port})
+    print(f"physics twin: {len(model.servos)} emulated {smap.model} servos driving "
+          f"{desc.name} in MuJoCo ({setup.posture}) on {server.port}", file=say, flush=True)  # fmt: skip
+    if control is None:
+        print(f"use: stance robot play FILE --port {server.port}   (Ctrl-C to stop)", flush=True)
+    left: list[float] = []  # when the host that wrote closed the port
+
+    def stop() -> bool:
+        if control is not None and control.stopped:
+            return True
+        if args.stay or not model.wrote or server.attached:
+            left.clear()
+            return False
+        now = time.monotonic()
+        left[:] = left or [now]
+        return now - left[0] >= args.linger
+
+    ended_by = "stop"
+    try:
+        server.serve(stop, control)
+        if not server.stop_requested and not (control is not None and control.stopped):
+            ended_by = "the host closed the port"
+    except KeyboardInterrupt as exc:
+        ended_by = "SIGTERM" if isinstance(exc, Terminated) else "SIGINT"
+    finally:
+        server.close()
+    clear_signals()  # the run folder is written because of the signal
+    assert model.twin is not None
+    model.catch_up(time.monotonic())  # every command the host sent, simulated
+    summary = write_twin_run(model.twin, args.out, ended_by, wall0)
+    print(describe(summary), file=say, flush=True)
+    print(f"twin: results in {args.out}", file=say, flush=True)
+    return 0
