@@ -440,7 +440,7 @@ def run(args: argparse.Namespace) -> int:
     if args.physics:
         from stance.hardware.twin_log import run_twin
 
-        return run_twin(args)
+        return run_twin(args, sys.modules[__name__])
     if args.start_pose or args.stay:
         raise ValueError(f"{'--start-pose' if args.start_pose else '--stay'}: only with --physics")
     desc = servo_description(args.robot)

@@ -59,8 +59,9 @@ from stance.run.setup import Setup, make_setup, project_to_floor
 from stance.scenario import Scenario
 
 IDLE_WAKE = 0.002  # [s] the server wakes this often to keep the simulation at the bus time
-PACKET_BUDGET = 0.001  # [s] of computing at most before a packet is handled (its reply waits)
-IDLE_BUDGET = 0.002  # [s] of computing at most between two looks at the port
+PACKET_BUDGET = 0.001  # [s] of computing at most before a packet is handled (its reply waits;
+# none while the simulation lags: the packet is answered from the state simulated so far)
+IDLE_BUDGET = 0.001  # [s] of computing at most between two looks at the port
 LAGGING = 0.005  # [s] a catch-up that leaves the simulation further behind is counted
 NO_SPEED_CONTROL = 1e9  # [s] a Moving Speed of 0: the set-point jumps to the goal
 WRITES = ("WRITE", "SYNC_WRITE", "ACTION", "RESET", "REG_WRITE")
@@ -353,7 +354,8 @@ class PhysicsBusModel(AxBusModel):
 
     def receive(self, data: bytes, now: float) -> list[tuple[float, bytes]]:
         assert self.twin is not None
-        self.advance_to(now, PACKET_BUDGET)
+        if not self.behind:
+            self.advance_to(now, PACKET_BUDGET)
         before = self._writes()
         goals = self.stats.goal_packets
         out = super().receive(data, now)

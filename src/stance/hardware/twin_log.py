@@ -220,10 +220,11 @@ def check_twin_arguments(args: argparse.Namespace) -> None:
         raise OptionError(f"--linger {args.linger:g}: valid: a time >= 0 [s]")
 
 
-def run_twin(args: argparse.Namespace) -> int:
+def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     """Serve the twin's bus until the host leaves (``--linger``), Ctrl-C, SIGTERM or a
-    control ``stop``; then write the run folder."""
-    from stance.hardware.emulator_server import ControlChannel, PtyServer, parse_fault
+    control ``stop``; then write the run folder. ``server_module``:
+    :mod:`stance.hardware.emulator_server` (its PtyServer, ControlChannel, parse_fault),
+    passed in by it: it imports this module."""
     from stance.hardware.session import servo_description
     from stance.hardware.trajectory_file import load_joint_trajectory
 
@@ -233,7 +234,7 @@ def run_twin(args: argparse.Namespace) -> int:
     smap = ServoMap.from_description(desc)
     assert desc.servo_bus is not None
     volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage
-    faults = [parse_fault(s) for s in args.fault]
+    faults = [server_module.parse_fault(s) for s in args.fault]
     check_output_folder(args.out, KIND)
     s = load_scenario(args.scenario)
     if args.robot is not None:
@@ -249,9 +250,11 @@ def run_twin(args: argparse.Namespace) -> int:
         except KeyError:
             raise OptionError(f"--fault: no servo with ID {f.servo_id} on this robot") from None
     model.refresh()
-    server = PtyServer(model, spin=args.spin_ms / 1000.0)
+    server = server_module.PtyServer(model, spin=args.spin_ms / 1000.0)
     server.idle = IDLE_WAKE
-    control = ControlChannel(sys.stdin.fileno(), sys.stdout.fileno()) if args.control else None
+    control = None
+    if args.control:
+        control = server_module.ControlChannel(sys.stdin.fileno(), sys.stdout.fileno())
     say = sys.stderr if control is not None else sys.stdout
     if control is not None:
         control.send({"port": server.port})
