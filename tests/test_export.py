@@ -415,7 +415,8 @@ def test_cli_export_writes_files_atomically(robot, tmp_path, capsys):
     )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bioloid.urdf", "s.xml"]  # no temp files
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "s.xml"))
-    np.testing.assert_allclose(m.key("initial").qpos[:3], PAPER_Q0[3:6])
+    # the MuJoCo engine's start: the paper's q0 with its soles put flat on the floor (2.4 um)
+    np.testing.assert_allclose(m.key("initial").qpos[:3], PAPER_Q0[3:6], atol=1e-5)
 
 
 def test_cli_export_to_stdout(robot, capsys):

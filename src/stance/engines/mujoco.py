@@ -8,6 +8,9 @@ boxes touch the floor plane in unilateral, frictional, soft contacts, so a foot 
 lift, tip or slide. The settings come from the scenario's ``[mujoco]`` table (docs:
 ``docs/physics.md``): sliding friction, contact dimension, friction cone, impratio,
 solref / solimp of the soles and the floor, integrator, and MuJoCo steps per ``dt``.
+They are MJCF attributes of the scene (:func:`stance.model.export.scene_xml`, the file
+``stance model export --scene`` writes), so the engine compiles exactly that file and
+patches nothing after, except a sweep's model perturbations (:func:`perturb_model`).
 
 One engine step, of ``dt`` (the log's step; MuJoCo's timestep is ``dt / substeps``):
 
@@ -64,7 +67,7 @@ from stance.model.export import (
     a_from_mj_qacc,
     mj_permutation,
     q_from_mj_qpos,
-    to_mjcf,
+    scene_xml,
     v_from_mj_qvel,
 )
 from stance.model.info import RobotInfo
@@ -74,13 +77,6 @@ FLOOR = "floor"
 SETTLE_TOL = 1e-9  # [N | N m] force on the base the contacts leave unbalanced at rest
 SETTLE_TOL_WEIGHT = 1e-10  # [-] ... or this fraction of the weight, if more (a heavy robot)
 SETTLE_ITERATIONS = 30
-_CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
-_INTEGRATORS = {
-    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
-    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
-    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
-    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
-}
 
 
 @dataclass(frozen=True)
@@ -104,28 +100,15 @@ def build_scene(
 ) -> MujocoScene:
     """The exported MJCF scene (robot at ``q0_paper`` (6 + n,) on the floor) with the
     scenario's contact and solver settings; ``frictionloss`` [N m] on every joint;
-    ``perturbations`` (:mod:`stance.perturb`'s scales) applied to the bodies and joints."""
-    xml = to_mjcf(
-        desc, scene=True, floor_z=s.floor_z, q0_paper=q0_paper, timestep=s.dt / s.mj_substeps
-    )
-    m = mujoco.MjModel.from_xml_string(xml)
-    m.opt.cone = _CONES[s.mj_cone]
-    m.opt.impratio = s.mj_impratio
-    m.opt.integrator = _INTEGRATORS[s.mj_integrator]
-    soles = {m.geom(f.sole_frame + "_box").id: f.name for f in desc.feet}
-    floor = m.geom(FLOOR).id
-    for g in [floor, *soles]:
-        m.geom_friction[g, 0] = s.mj_friction
-        m.geom_condim[g] = s.mj_condim
-        m.geom_solref[g] = s.mj_solref
-        m.geom_solimp[g] = s.mj_solimp
-    m.dof_frictionloss[6:] = frictionloss
-    # joint limits ([mujoco] limit_solref): as stiff as the soles' contacts by default
-    # (MuJoCo's own 0.02 s lets a joint run 17 mrad past its limit at the paper's speeds;
-    # our engine stops it dead)
-    m.jnt_solref[1:] = s.mj_limit_solref
+    ``perturbations`` (:mod:`stance.perturb`'s scales) applied to the bodies and joints.
+
+    The model is :func:`scene_xml` compiled, nothing patched after, except the
+    perturbations: a sweep's scales, applied to the compiled model (:func:`perturb_model`)
+    and not part of any exported file."""
+    m = mujoco.MjModel.from_xml_string(scene_xml(desc, s, q0_paper, frictionloss))
     perturb_model(m, perturbations or {})
-    return MujocoScene(m, floor, soles)
+    soles = {m.geom(f.sole_frame + "_box").id: f.name for f in desc.feet}
+    return MujocoScene(m, m.geom(FLOOR).id, soles)
 
 
 def perturb_model(m: mujoco.MjModel, perturbations: dict[tuple[str, str], float]) -> None:

@@ -33,6 +33,7 @@ from stance.errors import ScenarioError, StanceError
 from stance.model import mjcf_pin, xmlout
 from stance.model.description import Foot, Inertial, Joint, RobotDescription
 from stance.model.info import RobotInfo
+from stance.scenario import Scenario
 
 MJ_TIMESTEP = 0.001  # [s] default MuJoCo step
 GENERATED = xmlout.GENERATED
@@ -48,6 +49,7 @@ PAPER_Q0 = np.array(
 
 
 _f, _v, _e, _text = xmlout.f, xmlout.v, xmlout.e, xmlout.text
+urdf_as_parsed = xmlout.urdf_as_parsed
 
 
 def _comment(desc: RobotInfo) -> str:
@@ -320,8 +322,10 @@ def to_mjcf(
     floor_z: float = -0.253,
     q0_paper: np.ndarray | None = None,
     timestep: float = MJ_TIMESTEP,
+    physics: xmlout.MjPhysics | None = None,
 ) -> str:
-    """The MJCF of a description: bodies, exact inertias, joint damping and armature.
+    """The MJCF of a description: bodies, exact inertias, joint damping and armature;
+    ``physics``: a scene's solver, contact, joint settings (:func:`scene_xml`), else defaults.
 
     The base is a free body (free joint ``root``). The sole boxes collide with
     the floor and each other; the thin capsules along the links (class
@@ -354,20 +358,27 @@ def to_mjcf(
         for j in desc.joints
     )
     return xmlout.mjcf_document(
-        desc.source, desc.name, timestep, world, desc.base, pose, content, motors, key
+        desc.source, desc.name, timestep, world, desc.base, pose, content, motors, key, physics
     )
+
+
+def scene_xml(
+    desc: RobotInfo, s: Scenario, q0_paper: np.ndarray | None, frictionloss: float = 0.0
+) -> str:
+    """The MJCF the MuJoCo engine compiles (:func:`stance.engines.mujoco.build_scene`) and
+    ``--scene`` writes: the robot at ``q0_paper`` on the floor, every setting of the run an
+    MJCF attribute (:func:`~stance.model.xmlout.scene_physics`): MuJoCo's viewer runs it."""
+    physics = xmlout.scene_physics(s, frictionloss)
+    return to_mjcf(desc, scene=True, floor_z=s.floor_z, q0_paper=q0_paper, physics=physics)
 
 
 # ----------------------------------------------------------------------------- CLI
 
 
-def _parse_q0(text: str | None, desc: RobotInfo, floor_z: float) -> np.ndarray | None:
+def _parse_q0(text: str, desc: RobotInfo, floor_z: float) -> np.ndarray | None:
     """``paper`` (the paper's initial posture), ``robot`` (the robot file's posture,
-    :func:`stance.model.posture.robot_posture`), ``zero`` or 6 + n comma-separated numbers;
-    None: ``paper`` for a GRyMA robot with the paper's coordinates, else ``robot``."""
+    :func:`stance.model.posture.robot_posture`), ``zero`` or 6 + n comma-separated numbers."""
     n = 6 + len(desc.joints)
-    if text is None:
-        text = "paper" if isinstance(desc, RobotDescription) and n == PAPER_Q0.size else "robot"
     if text == "zero":
         return None
     if text == "robot":
@@ -395,6 +406,26 @@ def _parse_q0(text: str | None, desc: RobotInfo, floor_z: float) -> np.ndarray |
     return q0
 
 
+def _scene(args: argparse.Namespace) -> tuple[str, str]:
+    """(MJCF, what) of the MuJoCo engine's scene of ``--scenario``: its setup (posture,
+    servo joints, the robot file's friction) and XML; ``--q0``, ``--floor-z``: moved."""
+    from dataclasses import replace
+
+    from stance.run import setup as run_setup
+    from stance.scenario import load_scenario
+
+    s = load_scenario(args.scenario)
+    setup = run_setup.make_setup(
+        s.with_overrides(engine="mujoco", actuation=args.actuation, robot=args.robot)
+    )
+    s, desc = setup.scenario, setup.robot.description
+    if args.floor_z is not None:
+        s = replace(s, floor_z=args.floor_z)
+    q0 = setup.q0_paper if args.q0 is None else _parse_q0(args.q0, desc, s.floor_z)
+    what = f"scene of scenario {s.name!r}, {s.actuation} actuation, robot {desc.name!r}"
+    return scene_xml(desc, s, q0, setup.coulomb_friction), what
+
+
 def _export(args: argparse.Namespace) -> int:
     from stance.output_files import check_output_file, starts_with, write_text
 
@@ -403,35 +434,34 @@ def _export(args: argparse.Namespace) -> int:
         check_output_file(args.output, "-o", overwrite=args.overwrite, recognise=recognise)
     from stance.model.build import load_robot
 
-    desc = load_robot(args.robot)
-    if args.format == "urdf":
-        if args.scene or args.q0 is not None:
-            raise StanceError("--scene and --q0: valid only with --format mjcf")
-        text = to_urdf(desc) if isinstance(desc, RobotDescription) else urdf_as_parsed(desc)
+    given = {"--q0": args.q0, "--scenario": args.scenario, "--actuation": args.actuation}
+    scene_only = [f for f, x in {**given, "--floor-z": args.floor_z}.items() if x is not None]
+    if args.format == "urdf" and (args.scene or scene_only):
+        flags = ", ".join(["--scene"] * args.scene + scene_only)
+        raise StanceError(f"{flags}: valid only with --format mjcf --scene")
+    if scene_only and not args.scene:
+        raise StanceError(f"{', '.join(scene_only)}: valid only with --scene")
+    if args.scene:
+        text, what = _scene(args)
     else:
-        q0 = _parse_q0(args.q0, desc, args.floor_z) if args.scene else None
-        text = to_mjcf(desc, scene=args.scene, floor_z=args.floor_z, q0_paper=q0)
+        desc = load_robot(args.robot)
+        what = f"robot {desc.name!r}"
+        if args.format == "urdf":
+            text = to_urdf(desc) if isinstance(desc, RobotDescription) else urdf_as_parsed(desc)
+        else:
+            text = to_mjcf(desc)
     if args.output is None:
         sys.stdout.write(text)
     else:
         write_text(args.output, text, "-o", overwrite=args.overwrite, recognise=recognise)
-        print(f"wrote {args.output} ({args.format}, robot {desc.name!r})", file=sys.stderr)
+        print(f"wrote {args.output} ({args.format}, {what})", file=sys.stderr)
     return 0
-
-
-def urdf_as_parsed(desc: RobotInfo) -> str:
-    """A URDF robot's URDF as stance parsed it (its fixes applied), marked as exported."""
-    text = desc.urdf_text  # type: ignore[attr-defined]
-    mark = _comment(desc)
-    if text.lstrip().startswith("<?xml"):
-        end = text.index("?>") + 2
-        return text[:end] + "\n" + mark + text[end:].lstrip("\n")
-    return '<?xml version="1.0"?>\n' + mark + text
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``export`` to the ``stance model`` sub-commands."""
     from stance.argtypes import finite_float
+    from stance.scenario_keys import ACTUATIONS
 
     p = subparsers.add_parser("export", help="write the robot as URDF or MJCF")
     p.add_argument("--format", required=True, choices=["urdf", "mjcf"])
@@ -439,11 +469,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--q0",
         default=None,
-        help="scene posture: paper (the Bioloid's default), robot (the robot file's: its "
-        "SRDF reference or standing; the default for other robots), zero, or 6+n "
-        "comma-separated paper coordinates",
+        help="scene posture (default: the scenario's start, as the engine's): paper, robot "
+        "(the robot file's: its SRDF reference or standing), zero, or 6+n comma-separated "
+        "paper coordinates",
     )
-    p.add_argument("--floor-z", type=finite_float, default=-0.253, help="scene floor height [m]")
+    scene = "scene: the physics of `--engine mujoco` on this scenario (file or name; default: "
+    p.add_argument("--scenario", metavar="NAME_OR_PATH", help=scene + "the paper's)")
+    servo = "servo: the joints get the servos' armature, back-EMF damping and friction"
+    p.add_argument("--actuation", choices=ACTUATIONS, help=f"scene: {servo} (scenario's)")
+    p.add_argument("--floor-z", type=finite_float, help="scene floor height [m] (scenario's)")
     p.add_argument(
         "-o",
         "--output",
@@ -459,6 +493,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "robot",
         nargs="?",
         default=None,
-        help="robot file (TOML: a GRyMA table or a URDF's); default: the embedded Bioloid",
+        help="robot file (TOML: a GRyMA table or a URDF's); default: the embedded Bioloid "
+        "(--scene: the scenario's)",
     )
     p.set_defaults(func=_export)
