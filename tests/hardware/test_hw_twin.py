@@ -10,9 +10,11 @@ servos are switched off collapses (the fall is measured, not assumed)."""
 from __future__ import annotations
 
 import json
+import signal
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from stance.cli import main
@@ -103,3 +105,29 @@ def test_bad_twin_options_exit_2_in_one_line(capsys, tmp_path, args, says) -> No
     err = capsys.readouterr().err.strip()
     assert rc == 2
     assert says in err and len(err.splitlines()) == 1, err
+
+
+def test_sigterm_ends_the_twin_with_its_run_folder(tmp_path: Path) -> None:
+    out = tmp_path / "twin"
+    with twin(out) as emu:
+        emu.status()  # serving
+        emu.proc.send_signal(signal.SIGTERM)
+        assert wait_end(emu) == 0
+    run = load_run(out)
+    assert run.summary["ended_by"] == "SIGTERM"
+    assert run.summary["fell"] is False
+
+
+def test_a_diverging_simulation_stands_still_and_says_so(smap) -> None:
+    from stance.hardware.physics_twin import Twin, twin_setup
+    from stance.scenario import load_scenario
+
+    tw = Twin(twin_setup(load_scenario("shift"), None), smap, time.monotonic())
+    tw.advance(tw.t0 + 0.01)
+    tw.d.qvel[:] = float("nan")  # what an unstable step leaves
+    tw.advance(tw.t0 + 0.02)
+    assert tw.failure is not None and "diverged" in tw.failure
+    assert all(np.isfinite(x).all() for x in (tw.d.qpos, tw.d.qvel))
+    tw.advance(tw.t0 + 0.05)  # the bus time goes on
+    assert tw.t >= 0.05 - tw.dt
+    tw.close()

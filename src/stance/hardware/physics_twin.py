@@ -64,6 +64,8 @@ PACKET_BUDGET = 0.001  # [s] of computing at most before a packet is handled (it
 IDLE_BUDGET = 0.001  # [s] of computing at most between two looks at the port
 LAGGING = 0.005  # [s] a catch-up that leaves the simulation further behind is counted
 NO_SPEED_CONTROL = 1e9  # [s] a Moving Speed of 0: the set-point jumps to the goal
+BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
+       mujoco.mjtWarning.mjWARN_BADQPOS)  # fmt: skip
 WRITES = ("WRITE", "SYNC_WRITE", "ACTION", "RESET", "REG_WRITE")
 
 
@@ -137,11 +139,12 @@ class Twin:
         self.lag_n = self.lag_late = 0
         self.first_write: float | None = None  # [s] simulation time of the first goal write
         self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "q", "v", "tau", "W", "goal")}
-        self.rows |= {"sat": [], "other": []}
+        self.rows |= {"sat": [], "other": [], "qpos": []}
         self.touch_other: float | None = None  # [s] first time a part but a sole touched
         self.pending: list[tuple[float, Any]] = []  # (simulation time, command) not yet acting
         self.behind = False  # the last catch-up ran out of its budget
         self.lag_end = 0.0  # [s] the lag when the run ended (then caught up)
+        self.failure: str | None = None  # the simulation diverged (it then stands still)
         self._record()
         self.t0 = max(now, time.monotonic())  # built and settled: the bus time of step 0
 
@@ -220,7 +223,13 @@ class Twin:
         for _ in range(self.substeps):
             mujoco.mj_step(m, d)
         self.k += 1
-        if self.k % self.log_every == 0:
+        bad = sum(d.warning[w].number for w in BAD)  # MuJoCo then resets the state itself
+        if bad or not np.isfinite(d.qpos).all():  # the horns stay where they were
+            self.failure = f"t = {self.t:.4f} s: MuJoCo's state diverged (not finite)"
+            mujoco.mj_resetData(m, d)
+            d.qpos[:], d.qvel[:] = self.rows["qpos"][-1]
+            mujoco.mj_forward(m, d)
+        elif self.k % self.log_every == 0:
             self._record()
 
     def advance(self, now: float, budget: float = math.inf) -> bool:
@@ -231,6 +240,9 @@ class Twin:
             return False
         start = time.perf_counter()
         while self.k < target:
+            if self.failure is not None:  # diverged: time goes on, the state stays
+                self.k = target
+                break
             self.step()
             if time.perf_counter() - start > budget:
                 break
@@ -284,8 +296,9 @@ class Twin:
         goal[self.col] = self.goal
         sat = np.zeros(robot.n_joints)
         sat[self.col] = np.abs(self.drive) >= self.params.max_torque * (1 - 1e-12)
+        mj = (self.d.qpos.copy(), self.d.qvel.copy())
         for key, x in (("t", self.t), ("q", q), ("v", v), ("tau", tau), ("W", W),
-                       ("goal", goal), ("sat", sat), ("other", n_other)):  # fmt: skip
+                       ("goal", goal), ("sat", sat), ("other", n_other), ("qpos", mj)):  # fmt: skip
             rows[key].append(x)
         if n_other and self.touch_other is None:
             self.touch_other = self.t
@@ -313,6 +326,7 @@ class Twin:
             "substeps": self.substeps,
             "log_every_steps": self.log_every,
             "first_goal_t": self.first_write,
+            "failure": self.failure,
             "monotonic_t0": self.t0,
         }
 

@@ -164,8 +164,8 @@ def twin_run(twin: Twin, ended_by: str, wall: float) -> tuple[RunLog, dict[str, 
         "mujoco": twin.engine.settings(),
         **walk,
     }
-    failure = walk["fall_reason"] if walk["fell"] else None
-    stats = summarize(log, s, events, not walk["fell"], failure, wall, "physics twin",
+    failure = walk["fall_reason"] if walk["fell"] else twin.failure
+    stats = summarize(log, s, events, failure is None, failure, wall, "physics twin",
                       twin.setup.projection, extra)  # fmt: skip
     summary = stats.to_dict()
     summary["law"] = log.meta["law"]  # not the scenario's: no law runs
