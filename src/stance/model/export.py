@@ -465,7 +465,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     p = subparsers.add_parser("export", help="write the robot as URDF or MJCF")
     p.add_argument("--format", required=True, choices=["urdf", "mjcf"])
-    p.add_argument("--scene", action="store_true", help="MJCF: add the floor and a keyframe")
+    p.add_argument("--scene", action="store_true", help="MJCF: the MuJoCo engine's scene")
     p.add_argument(
         "--q0",
         default=None,
