@@ -232,7 +232,10 @@ def _fake_log(n=301, dt=0.01):
         "sole_height": np.zeros((n, 2, 4)),
         "sole_slip": np.zeros((n, 2)),
         "sole_corners": np.zeros((n, 2, 4, 3)),
+        "wrenches": np.zeros((n, 2, 6)),
+        "zmp": np.zeros((n, 2)),
     }
+    A["wrenches"][:, :, 2] = 8.0  # [N] half the weight on each foot
     return A, {"feet": ["right", "left"]}
 
 
@@ -311,5 +314,5 @@ def test_a_walk_far_outside_the_robots_limits_is_not_within_them(robot):
     )
     assert got["torque"]["worst"] == pytest.approx(5.5) and got["torque"]["t"] == pytest.approx(1.4)
     assert got["floor force"]["worst"] == pytest.approx(0.03)
-    assert m["zmp_min_margin_m_per_phase"]["double"] == pytest.approx(-0.136)  # NaN left out
+    assert m["zmp_min_margin_m_per_phase"]["double"] == 0.0  # the soles' corners: all at 0
     assert limits_exceeded(_Log(A, meta), robot, 1.15) == []  # a fall at 1.15 s: before all

@@ -32,11 +32,14 @@ def walk(**kw):
     return simulate(s)
 
 
-def assert_walked(run, steps: int) -> None:
+def assert_walked(run, steps: int, stumbles: bool = False) -> None:
+    """Completed, no fall, every step; and (unless ``stumbles``) no stumble at twice its
+    bound (issue 25, :mod:`stance.walk.stumbles`)."""
     m = run.summary
     assert m["completed"], m["failure"]
     assert not m["fell"], (m["fall_time"], m["fall_reason"])
     assert m["steps_planned"] == m["steps_completed"] == steps
+    assert stumbles or not m["stumbled"], m["stumbles"]
 
 
 @pytest.fixture(scope="module")
@@ -60,6 +63,8 @@ def test_twenty_steps_forward_on_the_servos_in_mujoco_at_a_tenth_of_a_metre_a_se
     m = json.loads((forward / "summary.json").read_text())
     assert (m["engine"], m["actuation"], m["law"]) == ("mujoco", "servo", "qp")
     assert not m["fell"] and m["steps_planned"] == m["steps_completed"] == 20
+    assert not m["stumbled"], m["stumbles"]  # issue 25 (measured: 6 mild events, under 1.6
+    # x their bounds: a touch-down 41 ms early at half the weight, landings 21-29 mm off)
     assert m["speed_mps"] >= 0.10  # 0.055 m strides every 0.5 s: 0.11 m/s planned
     assert m["distance_m"] > 0.9  # 18 full strides, a half and the closing step
     assert m["swing_clearance_min_m"] > 0.015  # the 0.02 m swing, on the servos
@@ -129,10 +134,13 @@ def test_our_engine_and_mujoco_walk_the_same_com_path_under_the_qp_law():
 
 def test_a_lateral_push_mid_walk_is_survived_and_a_large_one_is_not():
     """0.05 N s on the torso in single support (the issue's floor; bench/bench_walk.py
-    finds the largest); ten times that topples the robot, so the push does act."""
+    finds the largest); ten times that topples the robot, so the push does act. Survived,
+    not unshaken (issue 25): the swing foot strikes the floor before its touch-down
+    (measured: 1.5 times the weight, 51 ms early), a stumble."""
     kw = dict(walk_steps=6, push_time=2.4, push_duration=0.05, **SERVO)
     small = walk(push_impulse=(0.0, 0.05, 0.0), **kw)
-    assert_walked(small, 6)
+    assert_walked(small, 6, stumbles=True)
+    assert "strike" in {e["kind"] for e in small.summary["stumbles"]}
     assert small.summary["push"]["impulse_n_s"] == [0.0, 0.05, 0.0]
     large = walk(push_impulse=(0.0, 0.5, 0.0), **kw)
     assert large.summary["fell"] and large.summary["fall_time"] > 2.4

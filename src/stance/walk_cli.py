@@ -24,6 +24,7 @@ from stance.scenario import ACTUATIONS, ENGINES, Scenario, load_scenario
 from stance.sim_cli import add_out_arguments, print_notes, write_run
 from stance.walk.footsteps import Gait
 from stance.walk.plan import gait_of
+from stance.walk.stumbles import SEVERE
 
 WALK_LAWS = ("qp", "inverse-dynamics")  # the laws that follow a walk's references
 
@@ -125,10 +126,8 @@ def print_walk(summary: dict[str, Any]) -> None:
         print(f", fell at t = {summary['fall_time']:.3f} s ({summary['fall_reason']})")
     elif not summary.get("completed"):
         print(f", the run stopped at t = {summary['t_end']:.3f} s (above)")
-    elif not summary.get("within_limits", True):
-        print(", no fall, but NOT a walk this robot can do: outside its limits (above)")
     else:
-        print(", no fall")
+        print(_no_fall(summary))
     print(
         f"    distance {summary['distance_m']:.3f} m, speed {summary['speed_mps']:.3f} m/s "
         f"({summary['speed_leg_lengths_per_s']:.2f} leg lengths/s; average "
@@ -146,6 +145,37 @@ def print_walk(summary: dict[str, Any]) -> None:
         f"{(clear or 0.0) * 1e3:.1f} mm; joint speed {summary['joint_speed_limit_ratio_max']:.2f}"
         f" of the limit; torque {summary['torque_limit_ratio_max']:.2f} of the limit"
     )
+    events = summary.get("stumbles") or []
+    worst: dict[str, dict[str, Any]] = {}  # the worst of each kind
+    for e in events:
+        if e["kind"] not in worst or e["severity"] > worst[e["kind"]]["severity"]:
+            worst[e["kind"]] = e
+    for e in sorted(worst.values(), key=lambda e: e["t"]):
+        print(f"    stumble ({e['kind']}, {e['severity']:.1f} x its bound): {e['detail']}")
+    if len(events) > len(worst):
+        print(f"    ... {len(events) - len(worst)} more stumble events in summary.json (stumbles)")
+
+
+def _no_fall(summary: dict[str, Any]) -> str:
+    """The walk line's end for a walk that reached its end without a fall."""
+    events = summary.get("stumbles") or []
+    n_severe = sum(e["severity"] >= SEVERE for e in events)
+    stumbles = (
+        f"it stumbles: {n_severe} of {len(events)} stumble events at {SEVERE:g} x their bound "
+        "or more (below)"
+    )
+    why = []
+    if not summary.get("within_limits", True):
+        why.append("outside its limits (above)")
+    if summary.get("stumbled"):
+        why.append(stumbles)
+    if why:
+        return ", no fall, but NOT a walk this robot can do: " + "; ".join(why)
+    if events:
+        return (
+            f", no fall; {len(events)} mild stumble events, under {SEVERE:g} x their bound (below)"
+        )
+    return ", no fall"
 
 
 def _walk(args: argparse.Namespace) -> int:
@@ -175,7 +205,7 @@ def _walk(args: argparse.Namespace) -> int:
     print_summary(run.summary, out)
     print_walk(run.summary)
     print(f"  see it in 3-D: stance view {shlex.quote(str(out))}")
-    return 0 if run_done(run.summary) else 1
+    return 0 if run_done(run.summary) and not run.summary.get("stumbled") else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -189,7 +219,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "scaled by Froude similarity (stance.walk.scale); --leg-length 0 takes them as given. "
         "Exit 1 when the walk falls, stops, or leaves the robot's limits by far (the ZMP "
         "outside the support, torques or joint speeds over 1.5 x their limits: "
-        "stance.walk.metrics).",
+        "stance.walk.metrics), or stumbles (a swing foot striking the floor, a landing off its "
+        "footprint, the torso rocking, a stance foot off the floor, at twice their bounds: "
+        "stance.walk.stumbles).",
     )
     p.add_argument(
         "scenario", nargs="?", default=None, help="walk scenario (TOML or a shipped name)"

@@ -198,10 +198,17 @@ def signed_margin(
     edges: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> float:
     """Distance from ``point`` to the boundary of a convex CCW polygon: + inside, - outside.
-    ``edges``: :func:`polygon_edges` of that polygon, where the caller keeps them."""
+    A polygon of two vertices is a segment (0 on it, - off it), of one a point (- off it),
+    of none: NaN. ``edges``: :func:`polygon_edges` of that polygon, where the caller keeps
+    them."""
     p = np.asarray(point, dtype=float)[:2]
-    if not np.isfinite(p).all():
+    if not np.isfinite(p).all() or len(polygon) == 0:
         return float("nan")
+    if len(polygon) <= 2:  # one corner or one edge on the floor: that point or segment
+        a, b = (np.asarray(polygon[i], dtype=float)[:2] for i in (0, -1))
+        e = b - a
+        s = np.clip((p - a) @ e / (e @ e), 0.0, 1.0) if e @ e > 0 else 0.0
+        return -float(np.linalg.norm(a + s * e - p)) + 0.0  # + 0.0: no -0.0 on the edge
     a, e, length = polygon_edges(polygon) if edges is None else edges
     # signed distance to each edge's supporting line, + on the inner (left) side
     side = (e[:, 0] * (p[1] - a[:, 1]) - e[:, 1] * (p[0] - a[:, 0])) / length
@@ -211,3 +218,28 @@ def signed_margin(
     s = np.clip(((p - a) * e).sum(axis=1) / length**2, 0.0, 1.0)
     nearest = a + s[:, None] * e
     return -float(np.linalg.norm(nearest - p, axis=1).min())
+
+
+def floor_support_margin(
+    zmp: np.ndarray,
+    corners: np.ndarray,
+    on_floor: np.ndarray,
+    loaded: np.ndarray,
+) -> np.ndarray:
+    """Row by row, the signed margin (:func:`signed_margin`) of the ZMP (N, 2) to the support
+    polygon the floor actually gives: the convex hull of the sole corners on the floor
+    (``on_floor`` (N, k, 4) bool; ``corners`` (N, k, 4, 3) world [m]) of the feet it presses
+    (``loaded`` (N, k) bool). A foot tilted onto an edge supports on that edge's corners,
+    not on its whole sole; a loaded foot none of whose corners counts as on the floor, on
+    its lowest corner(s). NaN where the ZMP is undefined or no foot is pressed. (N,)"""
+    n = len(zmp)
+    out = np.full(n, np.nan)
+    for r in np.flatnonzero(np.isfinite(zmp).all(axis=1) & loaded.any(axis=1)):
+        pts = []
+        for k in np.flatnonzero(loaded[r]):
+            down = on_floor[r, k]
+            if not down.any():
+                down = corners[r, k, :, 2] <= corners[r, k, :, 2].min()
+            pts.append(corners[r, k, down, :2])
+        out[r] = signed_margin(zmp[r], convex_hull(np.vstack(pts)))
+    return out

@@ -15,6 +15,18 @@ support polygon, or no upward floor force (the ZMP undefined) for more than
 its actuator's limit (:func:`stance.servo.actuator_limits`; a walk at the servos' speed
 reaches 1.14 of it in MuJoCo). Such a walk is not done even when it does not fall
 (``within_limits`` false; ``stance walk`` exits 1).
+
+The ZMP's margin per phase kind (single support, double support: by the schedule): against
+the support the floor actually gives the phase's feet, the convex hull of the sole corners
+on the floor of those of them it presses (:func:`stance.zmp.floor_support_margin`; a foot
+tilted onto an edge supports on that edge; a swing foot that strikes the floor pulls the
+ZMP out of it), over the rows before any fall where the floor carries at least
+:data:`MIN_LOAD` (a hundredth of the weight; with less, as in a brief flight, the ZMP is a
+ratio of two small numbers, or undefined: ``limits_exceeded`` counts those), so that
+neither is ever NaN (None where a phase kind has no such row).
+
+Stumbles, a walk that staggers without falling (:mod:`stance.walk.stumbles`): ``stumbles``
+(the events), ``stumbled`` (one of them at twice its bound or more: the walk is not done).
 """
 
 from __future__ import annotations
@@ -26,12 +38,16 @@ import numpy as np
 from stance.legs import leg_length
 from stance.model.build import RobotModel
 from stance.servo import actuator_limits
+from stance.walk.stumbles import on_floor, severe, stumbles
+from stance.zmp import MIN_NORMAL_FORCE, floor_support_margin
 
 FALL_TILT = np.deg2rad(30.0)  # [rad]
 FALL_DROP = 1.0 / 3.0  # of the leg's hip-to-sole length
 ZMP_OUTSIDE = 0.05  # of the leg's hip-to-sole length (9.4 mm for the Bioloid)
 ZMP_UNDEFINED = 0.01  # [s] in all, rows without an upward floor force
 LIMIT_RATIO = 1.5  # a joint's torque or speed over its actuator's limit by this factor
+MIN_LOAD = 0.01  # of the body weight: the floor's least push for a row's ZMP margin
+GRAVITY = 9.81  # [m/s^2]
 
 
 def tilt(rpy: np.ndarray) -> np.ndarray:
@@ -127,6 +143,23 @@ def _speed(t: np.ndarray, torso: np.ndarray, steps: list[dict], t_ok: float) -> 
     return float(np.linalg.norm(torso[j, :2] - torso[i, :2]) / (t[j] - t[i]))
 
 
+def phase_margins(log, t_ok: float, weight: float) -> dict[str, float | None]:
+    """The ZMP's least margin [m] per phase kind, single and double support (see the module
+    docstring), before ``t_ok`` [s]; ``weight`` the body weight [N]."""
+    t, fz = log["t"], log["wrenches"][:, :, 2]
+    rows = (t <= t_ok + 1e-12) & (fz.sum(axis=1) >= MIN_LOAD * weight)
+    loaded = (fz > MIN_NORMAL_FORCE) & (log["contact_active"] > 0) & rows[:, None]
+    margin = floor_support_margin(
+        log["zmp"], log["sole_corners"], on_floor(log["sole_height"]), loaded
+    )
+    n_active = log["contact_active"].sum(axis=1)
+    out: dict[str, float | None] = {}
+    for kind, mask in (("single", n_active == 1), ("double", n_active >= 2)):
+        m = mask & np.isfinite(margin)
+        out[kind] = float(margin[m].min()) if m.any() else None
+    return out
+
+
 def walk_metrics(
     log, robot: RobotModel, notes: dict[str, Any], failure: str | None, duration: float
 ) -> dict[str, Any]:
@@ -160,11 +193,9 @@ def walk_metrics(
     speed = _speed(t, log["torso_pos"], steps, t_ok)
     t0, t1 = steps[0]["t_lift"], min(steps[-1]["t_land"], t_ok)
     average = distance / (t1 - t0) if t1 > t0 else 0.0
-    n_active = log["contact_active"].sum(axis=1)
-    margins = {}
-    for kind, mask in (("single", n_active == 1), ("double", n_active >= 2)):
-        m = mask & (t <= t_ok) & np.isfinite(log["zmp_margin"])  # undefined: limits_exceeded
-        margins[kind] = float(log["zmp_margin"][m].min()) if m.any() else None
+    weight = float(log.meta.get("total_mass", robot.total_mass)) * GRAVITY
+    margins = phase_margins(log, t_ok, weight)
+    events = stumbles(log, steps, float(t_ok), weight, leg_length(robot))
     vmax = actuator_limits(robot)[1]
     ok_rows = t <= t_ok
     ratio = np.abs(log["v"][ok_rows, 6:]) / vmax
@@ -190,5 +221,8 @@ def walk_metrics(
         "joint_speed_limit_ratio_max": float(ratio.max()) if ratio.size else 0.0,
         "within_limits": not exceeded,
         "limits_exceeded": exceeded,
+        "stumbled": bool(severe(events)),
+        "stumble_severity_max": max((e["severity"] for e in events), default=0.0),
+        "stumbles": events,
         "steps": per_step,
     }
