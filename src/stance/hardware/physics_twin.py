@@ -64,8 +64,6 @@ PACKET_BUDGET = 0.001  # [s] of computing at most before a packet is handled (it
 IDLE_BUDGET = 0.001  # [s] of computing at most between two looks at the port
 LAGGING = 0.005  # [s] a catch-up that leaves the simulation further behind is counted
 NO_SPEED_CONTROL = 1e9  # [s] a Moving Speed of 0: the set-point jumps to the goal
-BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQVEL,
-       mujoco.mjtWarning.mjWARN_BADQPOS)  # fmt: skip
 WRITES = ("WRITE", "SYNC_WRITE", "ACTION", "RESET", "REG_WRITE")
 
 
@@ -223,8 +221,8 @@ class Twin:
         for _ in range(self.substeps):
             mujoco.mj_step(m, d)
         self.k += 1
-        bad = sum(d.warning[w].number for w in BAD)  # MuJoCo then resets the state itself
-        if bad or not np.isfinite(d.qpos).all():  # the horns stay where they were
+        if d.time < (self.k - 0.5) * self.dt:  # MuJoCo found its state not finite and reset it
+            # (its warnings BADQACC, BADQVEL, BADQPOS): the horns stay where they were
             self.failure = f"t = {self.t:.4f} s: MuJoCo's state diverged (not finite)"
             mujoco.mj_resetData(m, d)
             d.qpos[:], d.qvel[:] = self.rows["qpos"][-1]
@@ -271,11 +269,10 @@ class Twin:
                 s.load_word = load | (0x400 if duty[i] < 0 and load else 0)
 
     # ------------------------------------------------------------------ the log
-    def _wrenches(self) -> tuple[np.ndarray, int]:
-        """The floor's wrench on each foot at its contact point now, (k, 6); the number of
-        floor contacts of other parts."""
+    def _wrenches(self, q: np.ndarray) -> tuple[np.ndarray, int]:
+        """The floor's wrench on each foot at its contact point at Pinocchio ``q`` (the
+        state now), (k, 6); the number of floor contacts of other parts."""
         robot = self.robot
-        q, _ = state(self.desc, self.d)
         pin.framesForwardKinematics(robot.model, robot.data, q)
         feet = list(self.setup.feet)
         pts = np.array([robot.data.oMf[robot.feet[f].contact_frame].translation for f in feet])
@@ -288,7 +285,7 @@ class Twin:
         more than the steps: the log's ``zmp_centroidal`` is the row's impulse instead)."""
         robot, rows = self.robot, self.rows
         q, v = state(self.desc, self.d)
-        W, n_other = self._wrenches()
+        W, n_other = self._wrenches(q)
         tau = np.zeros(robot.nv)
         vj = v[6:][self.col]
         tau[6:][self.col] = self.sign * self.drive - self.on * self.kemf * vj
