@@ -58,8 +58,9 @@ def test_a_weight_shift_played_on_the_twin_stands_and_compares(
 ) -> None:
     csv_path = planned / "joint_trajectory.csv"
     out = tmp_path / "twin"
-    with twin(out, "--start-pose", str(csv_path), "--linger", "0.3") as emu:
-        log = tmp_path / "play.csv"
+    log = tmp_path / "play.csv"
+    align = ["--align", str(log.with_suffix(".json"))]  # t = 0 at the play's first row
+    with twin(out, "--start-pose", str(csv_path), "--linger", "0.3", *align) as emu:
         rc = main(["robot", "play", str(csv_path), "--port", emu.port, "--log", str(log)])
         _, err = capsys.readouterr()
         assert rc == 0, err
@@ -70,6 +71,8 @@ def test_a_weight_shift_played_on_the_twin_stands_and_compares(
     assert run.summary["fell"] is False, run.summary["fall_reason"]
     assert run.summary["ended_by"] == "the host closed the port"
     assert run.summary["twin"]["first_goal_t"] is not None
+    assert run.summary["align"]["time_shift_s"] > run.summary["twin"]["first_goal_t"]
+    assert run.log["t"][0] < 0 < run.log["t"][-1]  # standing and the ramp come before
     assert run.log["servo_goal"].shape == (len(run.log), 18)
     assert main(["compare", str(planned), str(out), "--out", str(tmp_path / "cmp")]) == 0
     table = capsys.readouterr().out
@@ -94,7 +97,8 @@ def test_servos_switched_off_let_the_twin_fall(capsys, tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("args", "says"),
     [
-        (["--stay"], "--stay: only with --physics"),
+        (["--stay"], "only with --physics"),
+        (["--physics", "--plan", "somewhere"], "--plan: needs --align"),
         (["--physics", "--linger", "-1"], "--linger -1"),
         (["--physics", "--start-pose", "missing.csv"], "missing.csv"),
         (["--physics", "--scenario", "nonesuch"], "nonesuch"),
@@ -131,3 +135,10 @@ def test_a_diverging_simulation_stands_still_and_says_so(smap) -> None:
     tw.advance(tw.t0 + 0.05)  # the bus time goes on
     assert tw.t >= 0.05 - tw.dt
     tw.close()
+
+
+def test_a_plan_that_is_not_a_walk_is_refused(capsys, planned: Path, tmp_path: Path) -> None:
+    args = ["--physics", "--plan", str(planned), "--align", str(tmp_path / "play.json")]
+    rc = main(["robot", "emulate", *args, "--out", str(tmp_path / "twin")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "not a walk's run folder" in err and len(err.splitlines()) == 1, err

@@ -432,6 +432,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--linger", type=float, default=1.0, metavar="S", help="end S s after "
                    "the host that wrote to the servos closes the port (default 1)")
     g.add_argument("--stay", action="store_true", help="do not end when the host leaves")
+    g.add_argument("--align", metavar="PLAY.json", help="t = 0 at the first row of this play log")
+    g.add_argument("--plan", metavar="RUN_DIR", help="the walk planned (stance walk): its metrics")
     # fmt: on
 
 
@@ -441,8 +443,8 @@ def run(args: argparse.Namespace) -> int:
         from stance.hardware.twin_log import run_twin
 
         return run_twin(args, sys.modules[__name__])
-    if args.start_pose or args.stay:
-        raise ValueError(f"{'--start-pose' if args.start_pose else '--stay'}: only with --physics")
+    if args.start_pose or args.stay or args.align or args.plan:
+        raise ValueError("--start-pose, --stay, --align, --plan: only with --physics")
     desc = servo_description(args.robot)
     smap = ServoMap.from_description(desc)
     assert desc.servo_bus is not None

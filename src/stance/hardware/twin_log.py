@@ -40,13 +40,14 @@ from stance.hardware.physics_twin import IDLE_WAKE, PhysicsBusModel, Twin, twin_
 from stance.hardware.servo_map import ServoMap
 from stance.legs import leg_extension_placed
 from stance.outputs import atomic_folder, check_output_folder
+from stance.report.run_folder import SUMMARY, load_summary
 from stance.rotations import matrix_to_rpy
 from stance.run.events import Event, derive_events
 from stance.run.recorder import Recorder
 from stance.run.summary import summarize
 from stance.runlog import RunLog
 from stance.scenario import load_scenario
-from stance.walk.metrics import fall_time, limits_exceeded
+from stance.walk.metrics import fall_time, limits_exceeded, walk_metrics
 from stance.zmp import signed_margin, sole_corners_placed, zmp_from_contacts
 
 CONTACT_FORCE = 0.02  # of the weight: a sole carrying more is on the floor
@@ -55,12 +56,13 @@ KIND = "emulate"  # the command a twin's run folder is marked with
 NAN_KEYS = ("foot_err", "contact_err", "contact_vel", "sigma_min", "damping", "ref_sigma_min")
 
 
-def twin_log(twin: Twin) -> RunLog:
-    """The twin's rows as a RunLog (see the module docstring)."""
+def twin_log(twin: Twin, shift: float = 0.0) -> RunLog:
+    """The twin's rows as a RunLog (see the module docstring), its times ``shift`` [s]
+    earlier than the twin's (``--align``: t = 0 at the play's first row)."""
     setup, rows, robot = twin.setup, twin.rows, twin.robot
     n_rows = len(rows["t"])
     spacing = twin.dt * twin.log_every
-    s = replace(setup.scenario, dt=spacing, duration=float(rows["t"][-1]))
+    s = replace(setup.scenario, dt=spacing, duration=float(rows["t"][-1] - shift))
     rec = Recorder(replace(setup, scenario=s), n_rows)
     A, feet, floor_z = rec.A, setup.feet, s.floor_z
     for key in NAN_KEYS:
@@ -68,7 +70,7 @@ def twin_log(twin: Twin) -> RunLog:
     threshold = CONTACT_FORCE * robot.total_mass * 9.81
     active: tuple[str, ...] = ()
     for k in range(n_rows):
-        t, q, W = rows["t"][k], rows["q"][k], rows["W"][k]
+        t, q, W = rows["t"][k] - shift, rows["q"][k], rows["W"][k]
         now = tuple(f for i, f in enumerate(feet) if W[i, 2] > threshold)
         if (now and now != active) or k == 0:
             rec.start_phase(t, now or feet, q)  # none down at t = 0: the start posture's
@@ -110,24 +112,33 @@ def twin_log(twin: Twin) -> RunLog:
     return rec.log(n_rows, meta)
 
 
-def _fall(log: RunLog, twin: Twin) -> tuple[float | None, str | None]:
-    """(when the robot fell [s], why), the walk's criteria (:func:`fall_time`) or a part
-    other than a sole on the floor (what halts our MuJoCo engine's run)."""
-    if twin.touch_other is None:
-        return fall_time(log, twin.robot, None)
-    cut = int(np.searchsorted(log["t"], twin.touch_other + 1e-12))
-    head = {key: log[key][:cut] for key in ("t", "torso_pos", "torso_rpy")}
-    return fall_time(head, twin.robot, FELL)
+def _until(log: RunLog, touch: float | None) -> RunLog:
+    """The log's rows before a part other than a sole touched the floor at ``touch``."""
+    if touch is None:
+        return log
+    cut = int(np.searchsorted(log["t"], touch + 1e-12))
+    return RunLog({key: x[:cut] for key, x in log.arrays.items()}, log.meta)
 
 
-def walk_entries(log: RunLog, twin: Twin) -> dict[str, Any]:
-    """The walk's headline entries of the summary (see the module docstring)."""
+def walk_entries(
+    log: RunLog, twin: Twin, shift: float = 0.0, plan: dict[str, Any] | None = None
+) -> dict[str, Any]:
+    """The walk's entries of the summary (see the module docstring); with ``plan`` (the
+    steps and duration of ``--plan``, their times already at the play's speed) and the log
+    aligned to the play, :func:`stance.walk.metrics.walk_metrics` itself on the play's
+    rows."""
+    touch = None if twin.touch_other is None else twin.touch_other - shift
+    failure = FELL if touch is not None else None
+    if plan is not None and (touch is None or touch > 0) and log["t"][-1] > 0:
+        played = log["t"] >= -1e-9
+        rows = RunLog({key: x[played] for key, x in log.arrays.items()}, log.meta)
+        return walk_metrics(_until(rows, touch), twin.robot, plan, failure, plan["duration"])
     t = log["t"]
-    t_fall, why = _fall(log, twin)
+    t_fall, why = fall_time(_until(log, touch), twin.robot, failure)
     t_ok = float(t[-1]) if t_fall is None else t_fall
     end = min(int(np.searchsorted(t, t_ok - 1e-12)), len(t) - 1)
     distance = float(np.linalg.norm(log["torso_pos"][end, :2] - log["torso_pos"][0, :2]))
-    start = twin.first_write if twin.first_write is not None else 0.0
+    start = twin.first_write - shift if twin.first_write is not None else float(t[0])
     speed = distance / (t_ok - start) if t_ok > start else 0.0
     n_active = log["contact_active"].sum(axis=1)
     margins: dict[str, float | None] = {}
@@ -147,10 +158,14 @@ def walk_entries(log: RunLog, twin: Twin) -> dict[str, Any]:
     }
 
 
-def twin_run(twin: Twin, ended_by: str, wall: float) -> tuple[RunLog, dict[str, Any]]:
-    """The log and summary.json of the twin's run."""
-    log = twin_log(twin)
-    walk = walk_entries(log, twin)
+def twin_run(
+    twin: Twin, ended_by: str, wall: float, align: dict[str, Any] | None = None
+) -> tuple[RunLog, dict[str, Any]]:
+    """The log and summary.json of the twin's run; ``align``: :func:`alignment`'s."""
+    align = align or {}
+    shift = float(align.get("time_shift_s", 0.0))
+    log = twin_log(twin, shift)
+    walk = walk_entries(log, twin, shift, align.get("plan"))
     ending = None
     if walk["fell"]:
         ending = Event(walk["fall_time"], "fall", f"t = {walk['fall_time']:.4f} s: {FELL}")
@@ -162,6 +177,7 @@ def twin_run(twin: Twin, ended_by: str, wall: float) -> tuple[RunLog, dict[str, 
         "settle": twin.settle,
         "twin": twin.timing(),
         "mujoco": twin.engine.settings(),
+        "align": {k: v for k, v in align.items() if k != "plan"},
         **walk,
     }
     failure = walk["fall_reason"] if walk["fell"] else twin.failure
@@ -172,13 +188,48 @@ def twin_run(twin: Twin, ended_by: str, wall: float) -> tuple[RunLog, dict[str, 
     return log, summary
 
 
+def load_plan(run_dir: str) -> dict[str, Any]:
+    """``--plan``: the steps and duration of a walk's run folder (``stance walk``)."""
+    summary = load_summary(Path(run_dir) / SUMMARY)
+    steps = (summary.get("plan") or {}).get("steps")
+    keys = ("foot", "land", "t_lift", "t_land")
+    if not (isinstance(steps, list) and steps and all(
+        isinstance(st, dict) and all(k in st for k in keys) for st in steps
+    )) or not isinstance(summary.get("duration"), int | float):  # fmt: skip
+        raise OptionError(f"--plan {run_dir}: not a walk's run folder (its {SUMMARY} has no "
+                          "plan.steps); valid: a folder written by stance walk")  # fmt: skip
+    return {"steps": steps, "duration": float(summary["duration"])}
+
+
+def alignment(play_log: str | None, twin: Twin, plan: dict[str, Any] | None) -> dict[str, Any]:
+    """``--align PLAY.json`` (the player's log summary, written when the play ended): the
+    shift that puts t = 0 at its first row (its ``t0`` and the twin's start are both
+    ``time.monotonic()`` of this machine), and the plan's times at its ``speed_scale``."""
+    if play_log is None:
+        return {}
+    try:
+        play = json.loads(Path(play_log).read_text())
+        t0, scale = float(play["t0"]), float(play.get("speed_scale", 1.0))
+        if not (math.isfinite(t0) and t0 > 0 and scale > 0):
+            raise ValueError(f"t0 {t0}, speed_scale {scale}")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        return {"note": f"--align {play_log}: not read ({exc}); times from the twin's start"}
+    out: dict[str, Any] = {"play_log": str(play_log), "time_shift_s": t0 - twin.t0}
+    if plan is not None:
+        steps = [{**st, "t_lift": st["t_lift"] / scale, "t_land": st["t_land"] / scale}
+                 for st in plan["steps"]]  # fmt: skip
+        out["plan"] = {"steps": steps, "duration": plan["duration"] / scale}
+        out["speed_scale"] = scale
+    return out
+
+
 def write_twin_run(
-    twin: Twin, out: str | Path, ended_by: str, wall0: float, overwrite: bool = False
+    twin: Twin, out: str | Path, ended_by: str, wall0: float, align: dict[str, Any] | None = None
 ) -> dict[str, Any]:
     """Write ``out``/log.npz and summary.json (atomically, :func:`atomic_folder`); returns
     the summary."""
-    log, summary = twin_run(twin, ended_by, time.monotonic() - wall0)
-    with atomic_folder(out, KIND, overwrite=overwrite) as tmp:
+    log, summary = twin_run(twin, ended_by, time.monotonic() - wall0, align)
+    with atomic_folder(out, KIND) as tmp:
         log.save(tmp / "log.npz")
         with open(tmp / "summary.json", "w") as fh:
             json.dump(summary, fh, indent=2, default=_json_default)
@@ -203,7 +254,7 @@ def describe(summary: dict[str, Any]) -> str:
         else "did not fall"
     )
     return (
-        f"twin: {summary['t_end']:.2f} s simulated, {fell}; distance "
+        f"twin: {tw['simulated_s']:.2f} s simulated, {fell}; distance "
         f"{summary['distance_m']:.3f} m, speed {summary['speed_mps']:.3f} m/s\n"
         f"twin: physics at {tw['rate_x_real_time']:.1f} x real time, lag max "
         f"{tw['lag_max_s'] * 1e3:.1f} ms ({tw['catch_ups_lagging']} of {tw['catch_ups']} "
@@ -218,6 +269,9 @@ def check_twin_arguments(args: argparse.Namespace) -> None:
     """Bad options, one line each (exit 2), before anything starts."""
     if not (math.isfinite(args.linger) and args.linger >= 0):
         raise OptionError(f"--linger {args.linger:g}: valid: a time >= 0 [s]")
+    if args.plan is not None and args.align is None:
+        raise OptionError("--plan: needs --align PLAY.json (the walk's times count from the "
+                          "play's first row)")  # fmt: skip
 
 
 def run_twin(args: argparse.Namespace, server_module: Any) -> int:
@@ -236,6 +290,7 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage
     faults = [server_module.parse_fault(s) for s in args.fault]
     check_output_folder(args.out, KIND)
+    plan = load_plan(args.plan) if args.plan is not None else None
     s = load_scenario(args.scenario)
     if args.robot is not None:
         s = s.with_overrides(robot=args.robot)
@@ -286,7 +341,10 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     clear_signals()  # the run folder is written because of the signal
     assert model.twin is not None
     model.catch_up(time.monotonic())  # every command the host sent, simulated
-    summary = write_twin_run(model.twin, args.out, ended_by, wall0)
+    align = alignment(args.align, model.twin, plan)
+    if "note" in align:
+        print(f"twin: {align['note']}", file=say, flush=True)
+    summary = write_twin_run(model.twin, args.out, ended_by, wall0, align)
     print(describe(summary), file=say, flush=True)
     print(f"twin: results in {args.out}", file=say, flush=True)
     return 0
