@@ -60,7 +60,7 @@ def test_a_weight_shift_played_on_the_twin_stands_and_compares(
     out = tmp_path / "twin"
     log = tmp_path / "play.csv"
     align = ["--align", str(log.with_suffix(".json"))]  # t = 0 at the play's first row
-    with twin(out, "--start-pose", str(csv_path), "--linger", "0.3", *align) as emu:
+    with twin(out, "--start-pose", str(planned), "--linger", "0.3", *align) as emu:
         rc = main(["robot", "play", str(csv_path), "--port", emu.port, "--log", str(log)])
         _, err = capsys.readouterr()
         assert rc == 0, err
@@ -70,6 +70,7 @@ def test_a_weight_shift_played_on_the_twin_stands_and_compares(
     check_summary(run.summary)
     assert run.summary["fell"] is False, run.summary["fall_reason"]
     assert run.summary["ended_by"] == "the host closed the port"
+    assert run.summary["initial_posture"].startswith("the planned run's start")
     assert run.summary["twin"]["first_goal_t"] is not None
     assert run.summary["align"]["time_shift_s"] > run.summary["twin"]["first_goal_t"]
     assert run.log["t"][0] < 0 < run.log["t"][-1]  # standing and the ramp come before
@@ -111,14 +112,15 @@ def test_bad_twin_options_exit_2_in_one_line(capsys, tmp_path, args, says) -> No
     assert says in err and len(err.splitlines()) == 1, err
 
 
-def test_sigterm_ends_the_twin_with_its_run_folder(tmp_path: Path) -> None:
+def test_sigterm_ends_the_twin_with_its_run_folder(planned: Path, tmp_path: Path) -> None:
     out = tmp_path / "twin"
-    with twin(out) as emu:
+    with twin(out, "--start-pose", str(planned / "joint_trajectory.csv")) as emu:
         emu.status()  # serving
         emu.proc.send_signal(signal.SIGTERM)
         assert wait_end(emu) == 0
     run = load_run(out)
     assert run.summary["ended_by"] == "SIGTERM"
+    assert run.summary["initial_posture"] == "the first row of --start-pose"
     assert run.summary["fell"] is False
 
 

@@ -426,8 +426,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    "simulated in MuJoCo; byte timing on; a run folder is written at the end")
     g.add_argument("--scenario", default="walk", help="scenario (TOML or shipped name): "
                    "floor, MuJoCo settings, start posture (default: walk)")
-    g.add_argument("--start-pose", default=None, metavar="FILE.csv",
-                   help="start in the first row of this joint trajectory")
+    g.add_argument("--start-pose", default=None, metavar="FILE.csv|RUN_DIR",
+                   help="start in a trajectory's first row, or a planned run's start")
     g.add_argument("--out", default="runs/twin", help="the run folder written at the end")
     g.add_argument("--linger", type=float, default=1.0, metavar="S", help="end S s after "
                    "the host that wrote to the servos closes the port (default 1)")

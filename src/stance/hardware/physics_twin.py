@@ -80,9 +80,12 @@ class TwinServo(EmulatedServo):
         return self.speed_word, self.load_word if self.driving() else 0
 
 
-def twin_setup(s: Scenario, start: np.ndarray | None) -> Setup:
+def twin_setup(
+    s: Scenario, start: np.ndarray | None, xy: tuple[float, float] = (0.0, 0.0), what: str = ""
+) -> Setup:
     """The scenario's setup in MuJoCo on servos; with ``start`` (joint angles (n,), the
-    robot file's order), the robot in that posture, its soles flat on the floor."""
+    robot file's order), the robot in that posture, its soles flat on the floor, the base
+    at ``xy`` [m]; ``what``: where the posture comes from (the summary's)."""
     s = s.with_overrides(engine="mujoco", actuation="servo")
     setup = make_setup(s)
     if start is None:
@@ -91,8 +94,9 @@ def twin_setup(s: Scenario, start: np.ndarray | None) -> Setup:
     q = robot.neutral()
     q[7:] = start
     q = reference_posture(robot, q, s.floor_z)
+    q[:2] = xy
     q, _ = project_to_floor(robot, q, setup.feet, s.floor_z)
-    return replace(setup, q0=q, posture="the first row of --start-pose")
+    return replace(setup, q0=q, posture=what or "the first row of --start-pose")
 
 
 class Twin:

@@ -28,6 +28,7 @@ import json
 import math
 import sys
 import time
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,7 @@ from stance.hardware.physics_twin import IDLE_WAKE, PhysicsBusModel, Twin, twin_
 from stance.hardware.servo_map import ServoMap
 from stance.legs import leg_extension_placed
 from stance.outputs import atomic_folder, check_output_folder
-from stance.report.run_folder import SUMMARY, load_summary
+from stance.report.run_folder import LOG, SUMMARY, load_log, load_summary
 from stance.rotations import matrix_to_rpy
 from stance.run.events import Event, derive_events
 from stance.run.recorder import Recorder
@@ -188,6 +189,18 @@ def twin_run(
     return log, summary
 
 
+def start_of_run(run_dir: str, joint_names: Sequence[str]) -> tuple[np.ndarray, tuple]:
+    """``--start-pose RUN_DIR``: the joints (n,) and the base's x, y of a planned run's
+    first row (its posture, not its servo goals, which carry the compliance feedforward)."""
+    log = load_log(Path(run_dir) / LOG)
+    names = tuple(log.meta.get("joint_names") or ())
+    if names != tuple(joint_names):
+        raise OptionError(f"--start-pose {run_dir}: its joints {list(names)[:3]}... are not "
+                          "this robot file's; valid: a run of the same robot")  # fmt: skip
+    q = log["q"][0]
+    return q[7:].copy(), (float(q[0]), float(q[1]))
+
+
 def load_plan(run_dir: str) -> dict[str, Any]:
     """``--plan``: the steps and duration of a walk's run folder (``stance walk``)."""
     summary = load_summary(Path(run_dir) / SUMMARY)
@@ -295,9 +308,13 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     if args.robot is not None:
         s = s.with_overrides(robot=args.robot)
     start = None
-    if args.start_pose is not None:
+    xy, what = (0.0, 0.0), ""
+    if args.start_pose is not None and Path(args.start_pose).is_dir():  # a planned run
+        start, xy = start_of_run(args.start_pose, desc.joint_names)
+        what = f"the planned run's start ({args.start_pose})"
+    elif args.start_pose is not None:
         start = load_joint_trajectory(args.start_pose, desc.joint_names).q[0]
-    setup = twin_setup(s, start)
+    setup = twin_setup(s, start, xy, what)
     model = PhysicsBusModel(setup, smap, volts, now=time.monotonic())
     for f in faults:
         try:
