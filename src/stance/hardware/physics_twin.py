@@ -64,6 +64,7 @@ PACKET_BUDGET = 0.001  # [s] of computing at most before a packet is handled (it
 IDLE_BUDGET = 0.001  # [s] of computing at most between two looks at the port
 LAGGING = 0.005  # [s] a catch-up that leaves the simulation further behind is counted
 NO_SPEED_CONTROL = 1e9  # [s] a Moving Speed of 0: the set-point jumps to the goal
+MAX_ROWS = 240_000  # log rows kept (20 min at a row every 5 ms, about 200 MB)
 WRITES = ("WRITE", "SYNC_WRITE", "ACTION", "RESET", "REG_WRITE")
 
 
@@ -141,7 +142,8 @@ class Twin:
         self.lag_n = self.lag_late = 0
         self.first_write: float | None = None  # [s] simulation time of the first goal write
         self.rows: dict[str, list[Any]] = {k: [] for k in ("t", "q", "v", "tau", "W", "goal")}
-        self.rows |= {"sat": [], "other": [], "qpos": []}
+        self.rows |= {"sat": [], "other": []}
+        self.good = (self.d.qpos.copy(), self.d.qvel.copy())  # MuJoCo's state at the last row
         self.touch_other: float | None = None  # [s] first time a part but a sole touched
         self.pending: list[tuple[float, Any]] = []  # (simulation time, command) not yet acting
         self.behind = False  # the last catch-up ran out of its budget
@@ -229,7 +231,7 @@ class Twin:
             # (its warnings BADQACC, BADQVEL, BADQPOS): the horns stay where they were
             self.failure = f"t = {self.t:.4f} s: MuJoCo's state diverged (not finite)"
             mujoco.mj_resetData(m, d)
-            d.qpos[:], d.qvel[:] = self.rows["qpos"][-1]
+            d.qpos[:], d.qvel[:] = self.good
             mujoco.mj_forward(m, d)
         elif self.k % self.log_every == 0:
             self._record()
@@ -297,12 +299,15 @@ class Twin:
         goal[self.col] = self.goal
         sat = np.zeros(robot.n_joints)
         sat[self.col] = np.abs(self.drive) >= self.params.max_torque * (1 - 1e-12)
-        mj = (self.d.qpos.copy(), self.d.qvel.copy())
+        self.good = (self.d.qpos.copy(), self.d.qvel.copy())
         for key, x in (("t", self.t), ("q", q), ("v", v), ("tau", tau), ("W", W),
-                       ("goal", goal), ("sat", sat), ("other", n_other), ("qpos", mj)):  # fmt: skip
+                       ("goal", goal), ("sat", sat), ("other", n_other)):  # fmt: skip
             rows[key].append(x)
         if n_other and self.touch_other is None:
             self.touch_other = self.t
+        if len(rows["t"]) > MAX_ROWS:  # a twin left running keeps the last MAX_ROWS
+            for column in rows.values():
+                del column[: MAX_ROWS // 10]
 
     def rate(self) -> float:
         """Simulated seconds per second of computing (the real-time factor it can reach)."""
