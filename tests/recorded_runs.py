@@ -26,7 +26,8 @@ not put on the floor), no MuJoCo settling (``mujoco.settle = false``), no dampin
 feedforward in the inverse-dynamics law (``control.damping_feedforward = false``) and
 MuJoCo's wrench of the first substep (``mujoco.wrench = "first"``) and no joint limits in
 our engine (``contact.joint_limits = false``) with MuJoCo's own joint-limit stiffness
-(``mujoco.limit_solref = [0.02, 1]``), the things added on purpose since; the summary keys
+(``mujoco.limit_solref = [0.02, 1]``) and, in servo actuation, a new goal every step
+(``control.goal_rate = 0``, not robot play's rate, issue 25), the things added on purpose since; the summary keys
 whose definition issue 18 changed are listed in :data:`REDEFINED` with the reason, and
 compared nowhere else.
 """
@@ -80,6 +81,7 @@ def legacy_scenario(key: str):
         mj_wrench="first",
         joint_limits=False,
         mj_limit_solref=(0.02, 1.0),
+        goal_rate=0,
     )
 
 

@@ -266,8 +266,9 @@ def test_paper_scenario_with_servos_in_mujoco_matches_our_simulator(robot):
     assert dq < 5e-3  # [rad] measured 0.0009 rad
     kinds = {(e["kind"], e["detail"].split(":")[0]) for e in mj.summary["events"]}
     assert not any(k == "servo saturated" for k, _ in kinds)  # the default damping's
-    # smooth joint reference stays within the servos' torque; the light damping's does not:
-    light = simulate(s.with_overrides(engine="mujoco", **LIGHT_DLS), robot)
+    # smooth joint reference stays within the servos' torque; the light damping's does not
+    # with a new goal every step (at the player's 38 Hz its Moving Speed spreads the jump):
+    light = simulate(s.with_overrides(engine="mujoco", goal_rate=0, **LIGHT_DLS), robot)
     kinds = {(e["kind"], e["detail"].split(":")[0]) for e in light.summary["events"]}
     assert ("servo saturated", "r_knee") in kinds
 

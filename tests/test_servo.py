@@ -235,7 +235,9 @@ def test_servo_actuation_needs_a_servo_bus():
 def test_servos_play_the_paper_trajectory_in_our_simulator(robot):
     """Feet welded: the servos track the joint trajectory, the torso lags by their
     compliance; with the default damping no servo saturates, with a lighter one
-    (threshold 0.005, lambda 0.01) the rear knee saturates at the singularity (t = 0.6 s)."""
+    (threshold 0.005, lambda 0.01) and a new goal every step (``goal_rate = 0``) the rear
+    knee saturates at the singularity (t = 0.6 s); at the player's 38 Hz the Moving Speed it
+    writes with each row (1.5 x the row's speed) spreads the same jump, and none does."""
     run = simulate(load_scenario().with_overrides(actuation="servo"), robot)
     s = run.summary
     assert s["completed"] and s["actuation"] == "servo" and s["zmp_inside_support"]
@@ -245,7 +247,10 @@ def test_servos_play_the_paper_trajectory_in_our_simulator(robot):
     light = load_scenario().with_overrides(
         actuation="servo", dls_threshold=0.005, dls_max_damping=0.01
     )
-    events = simulate(light, robot).summary["events"]
+    played = simulate(light, robot).summary
+    assert played["servo_goals"]["rate_hz"] == 38.0
+    assert not [e for e in played["events"] if e["kind"] == "servo saturated"]
+    events = simulate(light.with_overrides(goal_rate=0), robot).summary["events"]
     sat = [e for e in events if e["kind"] == "servo saturated"]
     assert sat and sat[0]["detail"].startswith("r_knee") and 0.55 < sat[0]["t"] < 0.65
 

@@ -75,13 +75,15 @@ def test_minima_do_not_come_from_the_start(runs, name):
 def test_centroidal_zmp_agrees_with_the_wrench_zmp(runs, name):
     """The floor's push the motion needed (momentum of the logged states) against the one
     the engine reported (its wrenches): within AGREE along the run (measured 0.03 to 0.36 mm;
-    the forward difference is first order in dt)."""
+    the forward difference is first order in dt). The last row's estimate is the backward
+    difference, the step before it: a torque that changes at that row (servos: a goal row
+    arriving, a set-point reaching its goal) is not in it, so it is left out."""
     log = runs[name].log
     d = np.linalg.norm(log["zmp"] - log["zmp_centroidal"], axis=1)
     impulses = np.flatnonzero(np.abs(log["impulse"]).sum(axis=(1, 2)) > 0)
     d[impulses - 1] = np.nan  # an impulse at the end of a step is not in its wrench
-    assert np.nanmax(d) < AGREE
     assert runs[name].summary["zmp_centroidal_max_diff_m"] == pytest.approx(np.nanmax(d))
+    assert np.nanmax(d[:-1]) < AGREE
 
 
 def test_centroidal_zmp_is_not_fed_by_the_wrenches(robot, runs):

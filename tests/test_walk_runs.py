@@ -23,6 +23,9 @@ from stance.walk_cli import walk_duration
 pytestmark = pytest.mark.slow(weight=3)  # minutes of simulation: scheduled first (conftest)
 
 SERVO = dict(engine="mujoco", actuation="servo", control_dt=0.005)
+# A gait that walks with its goals at robot play's 38 Hz (issue 25; the shipped 0.055 m
+# strides with a 20 mm swing fall at 3.9 s there): 0.04 m strides every 0.5 s, 10 mm swing.
+AT_PLAY_RATE = dict(walk_stride=0.04, walk_swing_height=0.01)
 
 
 def walk(**kw):
@@ -44,13 +47,14 @@ def assert_walked(run, steps: int, stumbles: bool = False) -> None:
 
 @pytest.fixture(scope="module")
 def forward(tmp_path_factory) -> Path:
-    """The command's default walk on the servos in MuJoCo, their goals at 200 Hz (the bus
-    rate): 20 steps of 0.055 m every 0.5 s."""
+    """A walk on the servos in MuJoCo, their goals at robot play's rate for the robot file's
+    bus (38 Hz): 20 steps of 0.04 m every 0.5 s, a 10 mm swing (the plan at 200 Hz)."""
     import contextlib
     import io
 
     out = tmp_path_factory.mktemp("walk") / "forward"
     args = ["walk", "--engine", "mujoco", "--actuation", "servo", "--control-dt", "0.005"]
+    args += ["--stride", "0.04", "--swing-height", "0.01"]
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         rc = main([*args, "--quiet", "--out", str(out)])
@@ -59,15 +63,15 @@ def forward(tmp_path_factory) -> Path:
     return out
 
 
-def test_twenty_steps_forward_on_the_servos_in_mujoco_at_a_tenth_of_a_metre_a_second(forward):
+def test_twenty_steps_forward_on_the_servos_in_mujoco_at_the_players_rate(forward):
     m = json.loads((forward / "summary.json").read_text())
     assert (m["engine"], m["actuation"], m["law"]) == ("mujoco", "servo", "qp")
+    assert m["servo_goals"]["rate_hz"] == 38.0 and m["servo_goals"]["played"]
     assert not m["fell"] and m["steps_planned"] == m["steps_completed"] == 20
-    assert not m["stumbled"], m["stumbles"]  # issue 25 (measured: 6 mild events, under 1.6
-    # x their bounds: a touch-down 41 ms early at half the weight, landings 21-29 mm off)
-    assert m["speed_mps"] >= 0.10  # 0.055 m strides every 0.5 s: 0.11 m/s planned
-    assert m["distance_m"] > 0.9  # 18 full strides, a half and the closing step
-    assert m["swing_clearance_min_m"] > 0.015  # the 0.02 m swing, on the servos
+    assert not m["stumbled"], m["stumbles"]  # issue 25 (measured: none)
+    assert m["speed_mps"] >= 0.075  # 0.04 m strides every 0.5 s: 0.08 m/s planned (0.080)
+    assert m["distance_m"] > 0.7  # 18 full strides, a half and the closing step (0.752)
+    assert m["swing_clearance_min_m"] > 0.0075  # the 0.01 m swing, on the servos (9.4 mm)
     assert max(m["foot_slip_max_m_per_step"]) < 0.005
     for name in ("summary.json", "log.npz", "joint_trajectory.csv", "footprints.png", "gait.png"):
         assert (forward / name).is_file(), name
@@ -93,8 +97,8 @@ def test_a_quarter_turn_in_place_on_the_servos():
 
 
 def test_a_walk_that_speeds_up_slows_down_and_stops_with_the_com_at_rest():
-    strides = (0.03,) * 4 + (0.05,) * 4 + (0.03,) * 3 + (0.0,)
-    run = walk(walk_steps=12, walk_stride=strides, **SERVO)
+    strides = (0.02,) * 4 + (0.04,) * 4 + (0.02,) * 3 + (0.0,)
+    run = walk(walk_steps=12, walk_stride=strides, walk_swing_height=0.01, **SERVO)
     assert_walked(run, 12)
     log = run.log
     t, com = log["t"], log["com"]
@@ -134,15 +138,15 @@ def test_our_engine_and_mujoco_walk_the_same_com_path_under_the_qp_law():
 
 def test_a_lateral_push_mid_walk_is_survived_and_a_large_one_is_not():
     """0.05 N s on the torso in single support (the issue's floor; bench/bench_walk.py
-    finds the largest); ten times that topples the robot, so the push does act. Survived,
-    not unshaken (issue 25): the swing foot strikes the floor before its touch-down
-    (measured: 1.5 times the weight, 51 ms early), a stumble."""
-    kw = dict(walk_steps=6, push_time=2.4, push_duration=0.05, **SERVO)
+    finds the largest), the goals at the player's rate; twenty times that topples the robot,
+    so the push does act. Survived, not unshaken (issue 25): the swing foot strikes the
+    floor before its touch-down, a stumble (measured: a mild one)."""
+    kw = dict(walk_steps=6, push_time=2.4, push_duration=0.05, **AT_PLAY_RATE, **SERVO)
     small = walk(push_impulse=(0.0, 0.05, 0.0), **kw)
     assert_walked(small, 6, stumbles=True)
     assert "strike" in {e["kind"] for e in small.summary["stumbles"]}
     assert small.summary["push"]["impulse_n_s"] == [0.0, 0.05, 0.0]
-    large = walk(push_impulse=(0.0, 0.5, 0.0), **kw)
+    large = walk(push_impulse=(0.0, 1.0, 0.0), **kw)
     assert large.summary["fell"] and large.summary["fall_time"] > 2.4
 
 

@@ -21,6 +21,21 @@ def finite_float(text: str) -> float:
     return x
 
 
+def goal_rate(text: str) -> float | str:
+    """``player`` (robot play's rate for the robot file's bus), 0 (every step) or >= 1 [Hz]."""
+    if text == "player":
+        return text
+    try:
+        x = float(text)
+    except ValueError:
+        x = math.nan
+    if not (math.isfinite(x) and (x == 0 or x >= 1)):
+        raise argparse.ArgumentTypeError(
+            f"got {text!r}; valid: player, 0 (a new goal every step) or a rate >= 1 [Hz]"
+        )
+    return x
+
+
 def positive_int(text: str) -> int:
     """A whole number >= 1 (``1e6`` is accepted: it is whole)."""
     try:

@@ -86,6 +86,7 @@ class Scenario:
     dls_max_damping: float = 0.05  # lambda at sigma_min = 0
     damping_feedforward: bool = True  # inverse dynamics: the engine's implicit joint friction
     servo_feedforward: bool = True  # QP law, servos: goals offset to give the planned torque
+    goal_rate: float | str = "player"  # servos: goals at robot play's rate, or [Hz]; 0: every step
     contact_kp: float = 100.0  # Baumgarte, eq. (3)
     contact_kd: float = 20.0
     position_mask: tuple[int, ...] = (0, 0, 1, 1, 1, 0)  # x y z roll pitch yaw corrected?
@@ -144,6 +145,7 @@ class Scenario:
     qp_arms: float = 1e-2
     qp_posture: float = 1e-4
     qp_internal_forces: float = 1e-6
+    qp_torque_rate: float = 0.0  # [s^2/(N m)^2] the joint torques' change from the last tick
     qp_min_normal_force: float = 0.01  # [fraction of the weight]
     qp_cop_margin: float = 0.1  # [fraction of the sole's half-sizes]
     qp_limit_deceleration: float = 50.0  # [rad/s^2]
@@ -276,6 +278,13 @@ def validate(s: Scenario) -> Scenario:
         fail("toward", f"got {_short(s.toward)}; valid: the name of a foot of the robot, or ''")
     if not isinstance(s.reference_foot, str) or not NAME_PATTERN.fullmatch(s.reference_foot):
         fail("reference_foot", f"got {_short(s.reference_foot)}; valid: one of the robot's feet")
+    gr = s.goal_rate
+    if not (gr == "player" or (is_number(gr) and (gr == 0 or 1.0 <= float(gr) <= 1e4))):
+        fail(
+            "goal_rate",
+            f"got {_short(gr)}; valid: \"player\" (robot play's rate for the robot file's bus), "
+            "0 (a goal every simulation step) or a rate [Hz] >= 1",
+        )
     for name in FLAGS:
         if not isinstance(getattr(s, name), bool):
             fail(name, f"got {_short(getattr(s, name))}; valid: true or false")

@@ -50,6 +50,7 @@ TABLES: dict[str, dict[str, str]] = {
         "dls_max_damping": "dls_max_damping",
         "damping_feedforward": "damping_feedforward",
         "servo_feedforward": "servo_feedforward",
+        "goal_rate": "goal_rate",
         "actuation": "actuation",
     },
     "contact": {
@@ -108,6 +109,7 @@ TABLES: dict[str, dict[str, str]] = {
         "arms": "qp_arms",
         "posture": "qp_posture",
         "internal_forces": "qp_internal_forces",
+        "torque_rate": "qp_torque_rate",
         "min_normal_force": "qp_min_normal_force",
         "cop_margin": "qp_cop_margin",
         "limit_deceleration": "qp_limit_deceleration",
@@ -166,6 +168,7 @@ RANGES: dict[str, tuple[float, float, bool, str]] = {
     "qp_arms": (0.0, 1e6, True, ""),
     "qp_posture": (0.0, 1e6, True, ""),
     "qp_internal_forces": (0.0, 1e6, True, "1/N^2"),
+    "qp_torque_rate": (0.0, 1e9, True, "s^2/(N m)^2"),
     "qp_min_normal_force": (0.0, 10.0, True, "of the weight"),
     "qp_cop_margin": (0.0, 0.99, True, "of the sole's half-sizes"),
     "qp_limit_deceleration": (0.0, 1e6, False, "rad/s^2"),

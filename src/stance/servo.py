@@ -159,13 +159,22 @@ def emf_damping(p: ServoParams, joint_damping: np.ndarray) -> np.ndarray:
 
 
 def advance_setpoint(
-    setpoint: np.ndarray, goal: np.ndarray, p: ServoParams, dt: float
+    setpoint: np.ndarray,
+    goal: np.ndarray,
+    p: ServoParams,
+    dt: float,
+    speed: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Move the set-point towards the goal by at most ``moving_speed dt`` [rad].  (n,)"""
-    if math.isinf(p.moving_speed):
-        return np.array(goal, dtype=float)
-    step = p.moving_speed * dt
-    return setpoint + np.clip(np.asarray(goal) - setpoint, -step, step)
+    """Move the set-point towards the goal by at most ``moving_speed dt`` [rad]: the robot
+    file's Moving Speed, or ``speed`` (n,) [rad/s] where given (what a player writes with
+    each goal; inf: no speed control).  (n,)"""
+    if speed is None:
+        if math.isinf(p.moving_speed):
+            return np.array(goal, dtype=float)
+        speed = np.full(len(setpoint), p.moving_speed)
+    step = np.asarray(speed, dtype=float) * dt
+    moved = setpoint + np.clip(np.asarray(goal) - setpoint, -step, step)
+    return np.where(np.isinf(step), goal, moved)
 
 
 def coulomb_friction(
@@ -205,10 +214,13 @@ class ServoBank:
         self.params = params
         self.setpoint = np.array(q0, dtype=float)  # [rad] (n,)
 
-    def drive(self, goal: np.ndarray, q: np.ndarray, dt: float) -> np.ndarray:
-        """Advance the set-points towards ``goal`` [rad] and return the drive torque
-        ``tau_s u(e)`` [N m] at joint angles ``q`` [rad].  (n,)"""
-        self.setpoint = advance_setpoint(self.setpoint, goal, self.params, dt)
+    def drive(
+        self, goal: np.ndarray, q: np.ndarray, dt: float, speed: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Advance the set-points towards ``goal`` [rad] (at ``speed`` (n,) [rad/s], else the
+        robot file's Moving Speed) and return the drive torque ``tau_s u(e)`` [N m] at joint
+        angles ``q`` [rad].  (n,)"""
+        self.setpoint = advance_setpoint(self.setpoint, goal, self.params, dt, speed)
         err = error_ticks(self.setpoint, q, self.params.resolution)
         return drive_torque(err, self.params)
 

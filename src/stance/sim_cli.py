@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from stance.argtypes import finite_float, positive_int
+from stance.argtypes import finite_float, goal_rate, positive_int
 from stance.budgets import MAX_STEPS, check_simulation
 from stance.errors import ScenarioError
 from stance.model.build import RobotModel
@@ -79,6 +79,14 @@ def add_scenario_arguments(p: argparse.ArgumentParser) -> None:
         help="torque (the law) or servo (AX-12A servos track joint_trajectory.csv); "
         "default: scenario's",
     )
+    p.add_argument(
+        "--goal-rate",
+        type=goal_rate,
+        default=None,
+        metavar="HZ",
+        help="servo actuation: the servos' goals at HZ as robot play sends them; player (the "
+        "default): robot play's rate for the robot file's bus; 0: a new goal every step",
+    )
 
 
 def add_out_arguments(p: argparse.ArgumentParser, default: str) -> None:
@@ -128,6 +136,7 @@ def scenario_from_args(args: argparse.Namespace) -> Scenario:
         robot=args.robot,
         engine=getattr(args, "engine", None),
         actuation=getattr(args, "actuation", None),
+        goal_rate=getattr(args, "goal_rate", None),
     )
     if args.tf is not None and args.duration is None and args.tf > s.duration:
         over["duration"] = args.tf

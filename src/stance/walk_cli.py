@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from stance.argtypes import finite_float, positive_int
+from stance.argtypes import finite_float, goal_rate, positive_int
 from stance.budgets import MAX_STEPS, check_simulation
 from stance.errors import ScenarioError
 from stance.model.build import RobotModel
@@ -88,6 +88,7 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
         "law": args.law,
         "engine": args.engine,
         "actuation": args.actuation,
+        "goal_rate": args.goal_rate,
         "robot": args.robot,
         "control_dt": args.control_dt,
     }
@@ -271,6 +272,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--law", choices=WALK_LAWS, default=None, help="torque law (default: qp)")
     p.add_argument("--engine", choices=ENGINES, default=None, help="physics (default: scenario's)")
     p.add_argument("--actuation", choices=ACTUATIONS, default=None, help="torque or servo")
+    p.add_argument(
+        "--goal-rate",
+        type=goal_rate,
+        default=None,
+        metavar="HZ",
+        help="servo actuation: the goals at HZ as robot play sends them (default player: "
+        "robot play's rate for the robot file's bus; 0: a new goal every step)",
+    )
     p.add_argument("--robot", default=None, help="robot file (default: scenario's)")
     p.add_argument(
         "--duration",

@@ -47,6 +47,9 @@ class ServoBus:
     moving_speed: int = 0  # [moving_speed_unit_rpm] 0 = no speed control (32)
     armature: float = 0.0  # [kg m^2] reflected rotor + gear inertia at the joint
     friction: float = 0.0  # [N m] Coulomb friction of the gearbox at the joint
+    # The bus as robot play will find it (the rate a simulated walk's goals arrive at).
+    return_delay_us: float = 500.0  # [us] Return Delay Time (5) of the servos: factory 250 x 2
+    latency_ms: float = 0.0  # [ms] the adapter's latency timer (0: a UART or a pseudo-terminal)
 
     @property
     def resolution(self) -> float:
@@ -68,6 +71,8 @@ _BUS_RANGES = {  # [servo_bus] key -> RANGES entry
     "gear_ratio": "gear_ratio",
     "armature": "armature",
     "friction": "friction",
+    "return_delay_us": "return_delay_us",
+    "latency_ms": "latency_ms",
 }
 _SERVO_REGISTERS = {  # control-table values: valid range (AX-12A e-manual)
     "compliance_margin": (0, 255),

@@ -51,14 +51,15 @@ class Actuation:
         return self.out
 
     def torques(
-        self, q: np.ndarray, v: np.ndarray, goal: np.ndarray
+        self, q: np.ndarray, v: np.ndarray, goal: np.ndarray, speed: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(tau to apply (nv,), tau to log (nv,) [N m], saturated servos (n,) bool)."""
+        """(tau to apply (nv,), tau to log (nv,) [N m], saturated servos (n,) bool); ``goal``
+        (n,) [rad] and ``speed`` (n,) [rad/s] the servos' goals and Moving Speed."""
         assert self.out is not None
         n = self.robot.n_joints
         if not self.servo:
             return self.out.tau, self.out.tau, np.zeros(n, dtype=bool)
-        drive = self.bank.drive(goal, q[7:], self.dt)
+        drive = self.bank.drive(goal, q[7:], self.dt, speed)
         tau = np.zeros(self.robot.nv)
         tau[6:] = drive
         if self.coulomb:

@@ -39,6 +39,7 @@ from stance.errors import SimulationError
 from stance.model.build import RobotModel
 from stance.run.actuation import Actuation
 from stance.run.events import Event, derive_events
+from stance.run.goal_stream import servo_goals
 from stance.run.progress import Progress
 from stance.run.recorder import Recorder
 from stance.run.setup import Setup, make_controller, make_law, make_reference, make_setup
@@ -141,6 +142,7 @@ def closed_loop(
     out = act.control(0.0, q, v, contacts)
     sigma0 = np.array([out.command.feet[f].sigma_min for f in feet])
     ref = make_reference(setup, sigma0, contacts)
+    stream, ref, stream_info = servo_goals(setup, ref, n_steps, every)
     try:
         settle = engine.settle()
     except StepFailed as exc:
@@ -166,7 +168,8 @@ def closed_loop(
             rec.start_phase(t, contacts.feet, q)
         if (k % every == 0 and k > 0) or switched:
             out = act.control(t, q, v, contacts)
-        tau, tau_log, saturated = act.torques(q, v, ref.goals)
+        goal, speed = stream.at(t, ref.goals) if stream is not None else (ref.goals, None)
+        tau, tau_log, saturated = act.torques(q, v, goal, speed)
         if push.any() and pushing != (s.push_time <= t < s.push_time + s.push_duration - 1e-12):
             pushing = not pushing
             engine.push(push if pushing else np.zeros(3))
@@ -192,6 +195,8 @@ def closed_loop(
         if k % every == 0:
             rec.record_tick(k, ref.advance(t, contacts.feet))
     extra: dict[str, Any] = {"settle": settle} if settle else {}
+    if stream_info is not None:
+        extra["servo_goals"] = stream_info
     return finish(setup, rec, k_last + 1, ending, wall0, "python", engine, extra, act)
 
 

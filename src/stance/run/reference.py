@@ -108,14 +108,28 @@ class PlannedReference(JointReference):
     every loaded joint sag by that error (on the AX-12A's default slope, about 4 deg for
     half its stall torque). The law's model is the servo robot's, so the planned torque
     already includes the back-EMF and the joints' viscous friction at the planned rates.
-    The goals stay inside the joint limits."""
+    The goals stay inside the joint limits. ``emf`` (n,) [N m s/rad]: the servos' back-EMF
+    where the law's model lacks it (torque actuation: the file is still for servos), added
+    to the planned torque at the planned rates."""
 
     def __init__(
-        self, robot, law, q0, dt, feet, geoms, sigma0, contacts, floor_z: float, servo=None
+        self,
+        robot,
+        law,
+        q0,
+        dt,
+        feet,
+        geoms,
+        sigma0,
+        contacts,
+        floor_z: float,
+        servo=None,
+        emf=None,
     ):
         super().__init__(robot, law.controller, q0, dt, feet, geoms, sigma0)
         self.law, self.contacts, self.floor_z = law, contacts, floor_z
         self.servo = servo
+        self.emf = np.zeros(robot.n_joints) if emf is None else np.asarray(emf, dtype=float)
         self.offset = np.zeros(robot.n_joints)  # [rad] the feedforward now
         if servo is not None:  # the torque that holds the start posture
             out = law(0.0, self.q, self.v, contacts)
@@ -141,7 +155,86 @@ class PlannedReference(JointReference):
         ext = self._extensions(out.command.feet)
         a = self.law.problem.x[: self.robot.nv]
         if self.servo is not None:
-            self.offset = goal_offset(out.tau[6:], self.servo)
+            self.offset = goal_offset(out.tau[6:] + self.emf * self.v[6:], self.servo)
         self.v = self.v + a * self.dt
         self.q = pin.integrate(self.robot.model, self.q, self.v * self.dt)
         return Tick(self.sigma.copy(), ext, self._saturate())
+
+
+class ReplayedReference:
+    """A joint reference computed ahead for the whole run, then replayed tick by tick with
+    the same interface (``joints``, ``goals``, ``sigma``, ``advance``).
+
+    The reference has its own state (it never reads the simulated robot) and its feet follow
+    the contact schedule, so it can be run ahead: servos that receive goals the way
+    ``robot play`` sends them (:mod:`stance.run.goal_stream`) need the whole file first.
+
+    Where the reference is the QP's plan with the servos' feedforward, the feedforward is
+    smoothed by a centred moving average over ``smooth`` [s] (two periods of the rate the
+    goals will be played at): the file is resampled at that rate, and the plan's torques
+    alternate tick to tick where the ZMP is held on a sole's edge (up to 0.1 rad of
+    feedforward at 500 Hz), which would alias into the played goals. A centred average has
+    no lag; its first zero is at half the play rate."""
+
+    def __init__(
+        self,
+        ref: JointReference,
+        schedule,
+        n_steps: int,
+        every: int,
+        dt: float,
+        smooth: float = 0.0,
+    ):
+        """``ref`` at t = 0; ``schedule`` the contact schedule; ticks every ``every`` steps of
+        ``dt`` [s] before step ``n_steps``; ``smooth`` [s] (0: none)."""
+        m = -(-n_steps // every)  # the ticks the loop advances (rows 0, every, ... < n_steps)
+        n, k = len(ref.joints), len(ref.sigma)
+        self.joints_at = np.empty((m + 1, n))
+        self.goals_at = np.empty((m + 1, n))
+        self.sigma_at = np.empty((m + 1, k))
+        self.ticks: list[Tick] = []
+        for i in range(m + 1):
+            self.joints_at[i], self.goals_at[i], self.sigma_at[i] = ref.joints, ref.goals, ref.sigma
+            if i < m:
+                t = i * every * dt
+                feet = schedule.phases[schedule.index_at(t, dt)].contacts
+                self.ticks.append(ref.advance(t, tuple(feet)))
+        self.i = 0
+        self.control_dt = every * dt
+        width = int(round(smooth / self.control_dt))
+        if width > 1 and isinstance(ref, PlannedReference) and ref.servo is not None:
+            self.goals_at = smoothed_goals(ref.robot, self.joints_at, self.goals_at, width)
+
+    def file(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """(t (K,) [s], goals (K, n) [rad]) at the controller ticks up to ``duration``: the
+        rows of ``joint_trajectory.csv``."""
+        t = np.arange(len(self.goals_at)) * self.control_dt
+        keep = t <= duration + 1e-9
+        return t[keep], self.goals_at[keep]
+
+    @property
+    def joints(self) -> np.ndarray:
+        return self.joints_at[self.i]
+
+    @property
+    def goals(self) -> np.ndarray:
+        return self.goals_at[self.i]
+
+    @property
+    def sigma(self) -> np.ndarray:
+        return self.sigma_at[self.i]
+
+    def advance(self, t: float, active: tuple[str, ...]) -> Tick:
+        tick = self.ticks[self.i]
+        self.i += 1
+        return tick
+
+
+def smoothed_goals(robot, joints: np.ndarray, goals: np.ndarray, width: int) -> np.ndarray:
+    """``joints + MA(goals - joints)`` inside the joint limits: the feedforward averaged over
+    ``width`` ticks, centred (the ends held).  (K, n)"""
+    offset = goals - joints
+    pad = np.pad(offset, ((width // 2, width - 1 - width // 2), (0, 0)), mode="edge")
+    c = np.cumsum(np.vstack([np.zeros((1, offset.shape[1])), pad]), axis=0)
+    avg = (c[width:] - c[:-width]) / width
+    return np.clip(joints + avg, robot.lower, robot.upper)

@@ -242,6 +242,7 @@ def make_law(setup: Setup) -> Law:
             arms=s.qp_arms,
             posture=s.qp_posture,
             internal_forces=s.qp_internal_forces,
+            torque_rate=s.qp_torque_rate,
         )
         settings = QPSettings(
             period=s.control_dt,
@@ -282,8 +283,15 @@ def make_reference(setup: Setup, sigma0: np.ndarray, contacts: dyn.ContactSet):
     args = (setup.robot, None, setup.q0, s.control_dt, setup.feet, setup.geoms, sigma0)
     if s.law == "qp":
         law = make_law(setup)
-        ff = s.actuation == "servo" and s.servo_feedforward
-        params = servo.params_of(setup.robot.description) if ff else None
-        return PlannedReference(*args[:1], law, *args[2:], contacts, s.floor_z, params)
+        desc = setup.robot.description
+        # the file is for servos: in torque actuation too, for a walk (the compiled loop, which
+        # runs the other QP scenarios in torque actuation, writes the plan without it)
+        servos = s.actuation == "servo" or setup.plan.kind == "walk"
+        ff = servos and s.servo_feedforward and getattr(desc, "servo_bus", None) is not None
+        params = servo.params_of(desc) if ff else None
+        emf = None
+        if params is not None and s.actuation != "servo":  # the model has no back-EMF
+            emf = servo.emf_damping(params, setup.joint_damping)
+        return PlannedReference(*args[:1], law, *args[2:], contacts, s.floor_z, params, emf)
     kin = make_controller(setup, "realized", limit_dt=s.control_dt)
     return JointReference(args[0], kin, *args[2:])
