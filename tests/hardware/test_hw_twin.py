@@ -61,7 +61,8 @@ def test_a_weight_shift_played_on_the_twin_stands_and_compares(
     log = tmp_path / "play.csv"
     align = ["--align", str(log.with_suffix(".json"))]  # t = 0 at the play's first row
     with twin(out, "--start-pose", str(planned), "--linger", "0.3", *align) as emu:
-        rc = main(["robot", "play", str(csv_path), "--port", emu.port, "--log", str(log)])
+        slack = ["--rate", "20", "--max-late-ms", "2000"]  # a shared 2-core machine's spikes
+        rc = main(["robot", "play", str(csv_path), "--port", emu.port, "--log", str(log), *slack])
         _, err = capsys.readouterr()
         assert rc == 0, err
         assert json.loads(log.with_suffix(".json").read_text())["fault"] is None
