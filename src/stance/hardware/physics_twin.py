@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
-from typing import Any, cast
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -63,7 +63,6 @@ PACKET_BUDGET = 0.001  # [s] of computing at most before a packet is handled (it
 # none while the simulation lags: the packet is answered from the state simulated so far)
 IDLE_BUDGET = 0.001  # [s] of computing at most between two looks at the port
 LAGGING = 0.005  # [s] a catch-up that leaves the simulation further behind is counted
-NO_SPEED_CONTROL = 1e9  # [s] a Moving Speed of 0: the set-point jumps to the goal
 MAX_ROWS = 240_000  # log rows kept (20 min at a row every 5 ms, about 200 MB)
 WRITES = ("WRITE", "SYNC_WRITE", "ACTION", "RESET", "REG_WRITE")
 
@@ -122,7 +121,8 @@ class Twin:
         self.servo_bus = self.desc.servo_bus
         self.params = servo.params_of(self.desc)
         self.res = self.params.resolution
-        self.unit = servo.ServoParams.from_bus(replace(self.servo_bus, moving_speed=1))
+        unit = servo.ServoParams.from_bus(replace(self.servo_bus, moving_speed=1))
+        self.speed_unit = unit.moving_speed  # [rad/s] one unit of Moving Speed
         emf = servo.emf_damping(self.params, setup.joint_damping)[self.col]
         self.damping_on = self.m.dof_damping[self.dadr].copy()  # D + K_emf (servo_robot)
         self.damping_off = self.damping_on - emf
@@ -131,7 +131,7 @@ class Twin:
         self.q0 = setup.q0[7:][self.col].copy()
         self.setpoint = self.q0.copy()
         self.goal = self.q0.copy()
-        self.dt_eff = np.full(n, NO_SPEED_CONTROL)
+        self.speed = np.full(n, math.inf)  # [rad/s] each servo's Moving Speed (inf: 0)
         self.on = np.ones(n)
         self.groups: list[tuple[np.ndarray, servo.ServoParams, servo.ServoParams]] = []
         self._params: dict[tuple[int, ...], servo.ServoParams] = {}
@@ -172,12 +172,12 @@ class Twin:
         acting from the bus time ``now`` [s] on (at once, or when a lagging simulation
         reaches it)."""
         n = len(servos)
-        goal, dt_eff, on = np.empty(n), np.empty(n), np.empty(n)
+        goal, speed, on = np.empty(n), np.empty(n), np.empty(n)
         groups: dict[tuple[servo.ServoParams, servo.ServoParams], list[int]] = {}
         for i, s in enumerate(servos):
             goal[i] = self.sign[i] * (s.get("goal_position") - self.zero[i]) * self.res
             units = s.get("moving_speed") & 0x3FF
-            dt_eff[i] = self.dt * units if units else NO_SPEED_CONTROL
+            speed[i] = units * self.speed_unit if units else math.inf  # 0: no speed control
             on[i] = 1.0 if s.driving() and not s.wheel_mode() else 0.0
             tl, punch = s.get("torque_limit"), s.get("punch")
             ccw = self._servo_params(
@@ -188,13 +188,13 @@ class Twin:
             )
             groups.setdefault((ccw, cw), []).append(i)
         by = [(np.array(ix), a, b) for (a, b), ix in groups.items()]
-        self.pending.append((now - self.t0, (goal, dt_eff, on, by)))
+        self.pending.append((now - self.t0, (goal, speed, on, by)))
         self._take_commands()
 
     def _take_commands(self) -> None:
         """Act on the commands whose bus time the simulation has reached."""
         while self.pending and self.pending[0][0] <= self.t + 1e-12:
-            _, (self.goal, self.dt_eff, self.on, self.groups) = self.pending.pop(0)
+            _, (self.goal, self.speed, self.on, self.groups) = self.pending.pop(0)
             damping = np.where(self.on > 0, self.damping_on, self.damping_off)
             self.m.dof_damping[self.dadr] = damping
 
@@ -210,10 +210,8 @@ class Twin:
         q = d.qpos[self.qadr]
         off = self.on == 0
         self.setpoint[off] = q[off]
-        # advance_setpoint's step is moving_speed dt: with the speed of one Moving Speed
-        # unit, dt times each servo's units gives each its own Moving Speed at once
-        dt_eff = cast(float, self.dt_eff)
-        self.setpoint = servo.advance_setpoint(self.setpoint, self.goal, self.unit, dt_eff)
+        sp = servo.advance_setpoint(self.setpoint, self.goal, self.params, self.dt, self.speed)
+        self.setpoint = sp
         err = self.sign * servo.error_ticks(self.setpoint, q, self.res)  # tick direction
         drive = self.drive
         for idx, ccw, cw in self.groups:
