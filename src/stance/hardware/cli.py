@@ -186,7 +186,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     from stance.hardware.emulator_server import add_arguments
 
     emulate = sub.add_parser(
-        "emulate", help="an emulated AX-12A bus on a pseudo-terminal", epilog=EXIT_CODES
+        "emulate",
+        help="an emulated AX-12A bus on a pseudo-terminal (--physics: its servos drive the "
+        "robot simulated in MuJoCo, the physics twin)",
+        epilog=EXIT_CODES,
     )
     add_arguments(emulate)
     emulate.set_defaults(func=_lazy("stance.hardware.commands", "emulate"))
