@@ -145,3 +145,26 @@ def test_a_plan_that_is_not_a_walk_is_refused(capsys, planned: Path, tmp_path: P
     rc = main(["robot", "emulate", *args, "--out", str(tmp_path / "twin")])
     err = capsys.readouterr().err.strip()
     assert rc == 2 and "not a walk's run folder" in err and len(err.splitlines()) == 1, err
+
+
+def test_a_planned_walk_scores_the_aligned_rows_with_the_walk_metrics(smap, tmp_path) -> None:
+    from stance.hardware.physics_twin import Twin, twin_setup
+    from stance.hardware.twin_log import alignment, twin_log, walk_entries
+    from stance.scenario import load_scenario
+
+    tw = Twin(twin_setup(load_scenario("shift"), None), smap, time.monotonic())
+    tw.advance(tw.t0 + 0.5)
+    play = tmp_path / "play.json"
+    play.write_text(json.dumps({"t0": tw.t0 + 0.1, "speed_scale": 0.5}))
+    step = {"foot": "left", "land": [0.0, 0.03, 0.0], "t_lift": 0.05, "t_land": 0.1}
+    align = alignment(str(play), tw, {"steps": [step], "duration": 0.15})
+    assert abs(align["time_shift_s"] - 0.1) < 1e-9
+    assert align["plan"]["steps"][0]["t_land"] == 0.2  # at half speed, twice as late
+    log = twin_log(tw, align["time_shift_s"])
+    assert abs(log["t"][0] + 0.1) < 1e-9  # t = 0 at the play's first row
+    walk = walk_entries(log, tw, align["time_shift_s"], align["plan"])
+    assert walk["steps_planned"] == 1 and walk["fell"] is False  # walk_metrics' own entries
+    assert "swing_clearance_min_m" in walk and "landing_error_max_m" in walk
+    missing = alignment(str(tmp_path / "none.json"), tw, None)
+    assert "not read" in missing["note"] and "time_shift_s" not in missing
+    tw.close()

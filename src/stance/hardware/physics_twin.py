@@ -133,8 +133,10 @@ class Twin:
         self.goal = self.q0.copy()
         self.speed = np.full(n, math.inf)  # [rad/s] each servo's Moving Speed (inf: 0)
         self.on = np.ones(n)
-        self.groups: list[tuple[np.ndarray, servo.ServoParams, servo.ServoParams]] = []
         self._params: dict[tuple[int, ...], servo.ServoParams] = {}
+        b = self.servo_bus  # until a table is read: the robot file's settings, torque on
+        law = self._servo_params(b.torque_limit, b.compliance_margin, b.compliance_slope, b.punch)
+        self.groups = [(np.arange(n), law, law)]  # (servos, CCW law, CW law)
         self.drive = np.zeros(n)  # [N m] in the servos' tick direction
         self.t0, self.k = now, 0  # the bus time of step 0, steps taken
         self.busy = 0.0  # [s] wall time spent stepping
