@@ -102,7 +102,8 @@ def twin_setup(
 class Twin:
     """The simulated robot and the servos' drive (see the module docstring)."""
 
-    def __init__(self, setup: Setup, smap: ServoMap, now: float, log_every: int = 5):
+    def __init__(self, setup: Setup, smap: ServoMap, now: float, log_every: int = 5,
+                 supply_voltage: float | None = None):  # fmt: skip
         self.setup, self.smap = setup, smap
         s, robot = setup.scenario, setup.robot
         self.robot, self.desc = robot, robot.description
@@ -117,9 +118,13 @@ class Twin:
         self.dadr = np.array([self.m.jnt_dofadr[j] for j in jid])
         self.sign = np.array([c.sign for c in smap.channels], dtype=float)
         self.zero = np.array([c.zero for c in smap.channels], dtype=float)
-        assert self.desc.servo_bus is not None
-        self.servo_bus = self.desc.servo_bus
-        self.params = servo.params_of(self.desc)
+        servo.params_of(self.desc)  # a robot without [servo_bus]: its one clear line
+        bus = self.desc.servo_bus
+        assert bus is not None
+        if supply_voltage is not None:  # --supply-voltage: the stall torque and speed at it
+            bus = replace(bus, supply_voltage=supply_voltage)
+        self.servo_bus = bus
+        self.params = servo.ServoParams.from_bus(bus)
         self.res = self.params.resolution
         unit = servo.ServoParams.from_bus(replace(self.servo_bus, moving_speed=1))
         self.speed_unit = unit.moving_speed  # [rad/s] one unit of Moving Speed
@@ -360,9 +365,11 @@ class PhysicsBusModel(AxBusModel):
         super().reset(now)
         if self.twin is not None:
             self.twin.close()
-        self.twin = Twin(self.setup, self.smap, now, self.log_every)
+        volts = self.motion.voltage / 10.0
+        self.twin = Twin(self.setup, self.smap, now, self.log_every, volts)
         self.ordered = [self.servo(c.id) for c in self.smap.channels]
         self.twin.command(self.ordered, self.twin.t0)
+        self.drives = self._driving()
         self.twin.present(self.ordered)
         self.wrote = False  # the host wrote to the servos (a play ends when it leaves)
 
@@ -379,9 +386,11 @@ class PhysicsBusModel(AxBusModel):
         before = self._writes()
         goals = self.stats.goal_packets
         out = super().receive(data, now)
-        if self._writes() != before:
-            self.wrote = True
+        wrote = self._writes() != before
+        self.wrote |= wrote
+        if wrote or self._driving() != self.drives:  # a write, or an alarm's shutdown
             self.twin.command(self.ordered, now)
+            self.drives = self._driving()
         if self.stats.goal_packets != goals:
             self.twin.note_goal(now)
         return out
@@ -391,6 +400,10 @@ class PhysicsBusModel(AxBusModel):
         assert self.twin is not None
         self.twin.lag_end = max(0.0, now - self.twin.t0 - self.twin.t)
         self.twin.advance(now)
+
+    def _driving(self) -> bytes:
+        """Torque Enable and Torque Limit of every servo (what an alarm changes)."""
+        return b"".join(bytes(s.table[24:25] + s.table[34:36]) for s in self.ordered)
 
     def _writes(self) -> int:
         return sum(self.stats.packets.get(name, 0) for name in WRITES)
