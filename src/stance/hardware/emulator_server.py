@@ -429,6 +429,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--start-pose", default=None, metavar="FILE.csv|RUN_DIR",
                    help="start in a trajectory's first row, or a planned run's start")
     g.add_argument("--out", default="runs/twin", help="the run folder written at the end")
+    g.add_argument("--overwrite", action="store_true", help="--out may replace another's run")
     g.add_argument("--linger", type=float, default=1.0, metavar="S", help="end S s after "
                    "the host that wrote to the servos closes the port (default 1)")
     g.add_argument("--stay", action="store_true", help="do not end when the host leaves")
@@ -451,8 +452,7 @@ def run(args: argparse.Namespace) -> int:
     volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage
     now = time.monotonic()
     model = AxBusModel.from_servo_map(smap, volts, realtime=args.realtime, now=now)
-    faults = [parse_fault(s) for s in args.fault]
-    for f in faults:
+    for f in [parse_fault(s) for s in args.fault]:
         try:
             model.inject(f, now)
         except KeyError:

@@ -237,12 +237,17 @@ def alignment(play_log: str | None, twin: Twin, plan: dict[str, Any] | None) -> 
 
 
 def write_twin_run(
-    twin: Twin, out: str | Path, ended_by: str, wall0: float, align: dict[str, Any] | None = None
+    twin: Twin,
+    out: str | Path,
+    ended_by: str,
+    wall0: float,
+    align: dict[str, Any] | None = None,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Write ``out``/log.npz and summary.json (atomically, :func:`atomic_folder`); returns
     the summary."""
     log, summary = twin_run(twin, ended_by, time.monotonic() - wall0, align)
-    with atomic_folder(out, KIND) as tmp:
+    with atomic_folder(out, KIND, overwrite=overwrite) as tmp:
         log.save(tmp / "log.npz")
         with open(tmp / "summary.json", "w") as fh:
             json.dump(summary, fh, indent=2, default=_json_default)
@@ -302,7 +307,7 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     assert desc.servo_bus is not None
     volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage
     faults = [server_module.parse_fault(s) for s in args.fault]
-    check_output_folder(args.out, KIND)
+    check_output_folder(args.out, KIND, overwrite=args.overwrite)
     plan = load_plan(args.plan) if args.plan is not None else None
     s = load_scenario(args.scenario)
     if args.robot is not None:
@@ -361,7 +366,7 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     align = alignment(args.align, model.twin, plan)
     if "note" in align:
         print(f"twin: {align['note']}", file=say, flush=True)
-    summary = write_twin_run(model.twin, args.out, ended_by, wall0, align)
+    summary = write_twin_run(model.twin, args.out, ended_by, wall0, align, args.overwrite)
     print(describe(summary), file=say, flush=True)
     print(f"twin: results in {args.out}", file=say, flush=True)
     return 0
