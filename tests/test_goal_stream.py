@@ -14,7 +14,7 @@ from stance.hardware import schedule
 from stance.hardware.servo_map import ServoMap
 from stance.model.build import RobotModel
 from stance.run.goal_stream import GoalStream, bus_timing
-from stance.run.reference import smoothed_goals
+from stance.run.reference import rate_limited, smoothed_goals
 from stance.servo import ServoBank, ServoParams
 
 
@@ -102,3 +102,11 @@ def test_the_feedforward_smoothing_removes_a_tick_to_tick_alternation_without_la
     assert np.allclose(goals[inner] - joints[inner], 0.01 + 1e-5 * (k[inner, None] - 0.5))
     chatter = np.abs(np.diff(goals[inner] - joints[inner], 2, axis=0)).max()
     assert chatter < 1e-12
+
+
+def test_the_goals_rate_limiter_holds_every_step_and_leaves_slower_goals_alone():
+    t = np.arange(200) * 1e-3
+    goals = np.column_stack([np.sin(2 * np.pi * 5 * t), 0.1 * t])  # 31.4 and 0.1 rad/s
+    out = rate_limited(goals, np.array([3.0, 3.0]), 1e-3)
+    assert np.abs(np.diff(out, axis=0)).max(axis=0) == pytest.approx([3e-3, 1e-4])
+    assert np.array_equal(out[:, 1], goals[:, 1]) and out[0, 0] == goals[0, 0]

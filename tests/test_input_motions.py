@@ -66,8 +66,8 @@ CASES = [
     ("sweep-push-time-no-push", ["sweep", "--grid", "push.time=0.1,0.2"],
      ["--grid push.time", "no push to time", "push.impulse"]),
     ("walk-push-after-the-run", [*WALK, "--steps", "2", "--push", "0,0.05,0", "--push-time",
-                                 "100"],  # the issue's: a 3.1 s walk recorded the push
-     ["push.time: got 100.0", "after the run (3.1 s)", "valid: push.time in [0, 3.05] s"]),
+                                 "100"],  # the issue's: a 3.1 s walk recorded the push (3.28 s now)
+     ["push.time: got 100.0", "after the run (3.28 s)", "valid: push.time in [0, 3.23] s"]),
     ("walk-push-ends-after-the-run", [*WALK, "--steps", "2", "--duration", "1", "--push",
                                       "0,0.05,0", "--push-time", "0.98"],
      ["push.time: got 0.98", "would end at 1.03 s, after the run (1 s)",
@@ -146,7 +146,7 @@ def test_a_weight_shift_still_takes_its_flags_and_a_walk_its_push(capsys, tmp_pa
     register(parser.add_subparsers())
     args = parser.parse_args(["walk", "--steps", "2", "--push", "0,0.05,0", "--push-time", "2"])
     s = scenario_of(args)
-    assert s.push_time == 2.0 and s.duration == pytest.approx(3.1)  # the 2-step walk's
+    assert s.push_time == 2.0 and s.duration == pytest.approx(3.28)  # the 2-step walk's
     args = parser.parse_args(["walk", "--steps", "2", "--push-time", "11"])  # the file's 12.1 s
     with pytest.raises(ScenarioError, match="no push to time"):
         scenario_of(args)

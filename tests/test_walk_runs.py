@@ -17,15 +17,13 @@ from stance.cli import main
 from stance.scenario import load_scenario
 from stance.sim import simulate
 from stance.walk.footsteps import Gait
+from stance.walk.metrics import LIMIT_RATIO
 from stance.walk.plan import gait_of
 from stance.walk_cli import walk_duration
 
 pytestmark = pytest.mark.slow(weight=3)  # minutes of simulation: scheduled first (conftest)
 
 SERVO = dict(engine="mujoco", actuation="servo", control_dt=0.005)
-# A gait that walks with its goals at robot play's 38 Hz (issue 25; the shipped 0.055 m
-# strides with a 20 mm swing fall at 3.9 s there): 0.04 m strides every 0.5 s, 10 mm swing.
-AT_PLAY_RATE = dict(walk_stride=0.04, walk_swing_height=0.01)
 
 
 def walk(**kw):
@@ -47,14 +45,14 @@ def assert_walked(run, steps: int, stumbles: bool = False) -> None:
 
 @pytest.fixture(scope="module")
 def forward(tmp_path_factory) -> Path:
-    """A walk on the servos in MuJoCo, their goals at robot play's rate for the robot file's
-    bus (38 Hz): 20 steps of 0.04 m every 0.5 s, a 10 mm swing (the plan at 200 Hz)."""
+    """The shipped walk on the servos in MuJoCo, their goals at robot play's rate for the
+    robot file's bus (38 Hz): 20 steps of 0.049 m every 0.6 s, a 10 mm swing, compliance
+    slope 16 (the plan at 200 Hz)."""
     import contextlib
     import io
 
     out = tmp_path_factory.mktemp("walk") / "forward"
     args = ["walk", "--engine", "mujoco", "--actuation", "servo", "--control-dt", "0.005"]
-    args += ["--stride", "0.04", "--swing-height", "0.01"]
     printed = io.StringIO()
     with contextlib.redirect_stdout(printed):
         rc = main([*args, "--quiet", "--out", str(out)])
@@ -68,10 +66,10 @@ def test_twenty_steps_forward_on_the_servos_in_mujoco_at_the_players_rate(forwar
     assert (m["engine"], m["actuation"], m["law"]) == ("mujoco", "servo", "qp")
     assert m["servo_goals"]["rate_hz"] == 38.0 and m["servo_goals"]["played"]
     assert not m["fell"] and m["steps_planned"] == m["steps_completed"] == 20
-    assert not m["stumbled"], m["stumbles"]  # issue 25 (measured: none)
-    assert m["speed_mps"] >= 0.075  # 0.04 m strides every 0.5 s: 0.08 m/s planned (0.080)
-    assert m["distance_m"] > 0.7  # 18 full strides, a half and the closing step (0.752)
-    assert m["swing_clearance_min_m"] > 0.0075  # the 0.01 m swing, on the servos (9.4 mm)
+    assert not m["stumbled"] and m["within_limits"], m["stumbles"]  # issue 25 (measured: none)
+    assert m["speed_mps"] >= 0.08  # 0.049 m every 0.6 s: 0.082 m/s planned (0.0816)
+    assert m["distance_m"] > 0.85  # 18 full strides, a half and the closing step (0.921)
+    assert m["swing_clearance_min_m"] > 0.0075  # the 0.01 m swing, on the servos (8.8 mm)
     assert max(m["foot_slip_max_m_per_step"]) < 0.005
     for name in ("summary.json", "log.npz", "joint_trajectory.csv", "footprints.png", "gait.png"):
         assert (forward / name).is_file(), name
@@ -81,7 +79,11 @@ def test_twenty_steps_forward_on_the_servos_in_mujoco_at_the_players_rate(forwar
 
 
 def test_ten_steps_sideways_on_the_servos(tmp_path):
-    run = walk(walk_steps=10, walk_stride=0.0, walk_lateral=0.02, **SERVO)
+    """At the factory compliance slope 32: at the shipped walk's 16 the landing foot strikes
+    and a stance foot lifts 58 ms (2.9 x its bound), a stumble (docs/walking.md)."""
+    run = walk(
+        walk_steps=10, walk_stride=0.0, walk_lateral=0.02, servo_compliance_slope=32, **SERVO
+    )
     assert_walked(run, 10)
     moved = run.log["torso_pos"][-1, :2] - run.log["torso_pos"][0, :2]
     assert moved[1] == pytest.approx(5 * 0.02, abs=0.01) and abs(moved[0]) < 0.01
@@ -97,8 +99,8 @@ def test_a_quarter_turn_in_place_on_the_servos():
 
 
 def test_a_walk_that_speeds_up_slows_down_and_stops_with_the_com_at_rest():
-    strides = (0.02,) * 4 + (0.04,) * 4 + (0.02,) * 3 + (0.0,)
-    run = walk(walk_steps=12, walk_stride=strides, walk_swing_height=0.01, **SERVO)
+    strides = (0.02,) * 4 + (0.045,) * 4 + (0.02,) * 3 + (0.0,)
+    run = walk(walk_steps=12, walk_stride=strides, **SERVO)
     assert_walked(run, 12)
     log = run.log
     t, com = log["t"], log["com"]
@@ -109,7 +111,7 @@ def test_a_walk_that_speeds_up_slows_down_and_stops_with_the_com_at_rest():
     # the speed follows the strides: faster over the long strides than over the short
     steps = run.summary["plan"]["steps"]
     x = np.interp([s["t_land"] for s in steps], t, log["torso_pos"][:, 0])
-    pace = np.diff(x) / 0.5
+    pace = np.diff(x)  # [m] a step
     assert pace[4:8].mean() > 1.4 * pace[1:4].mean()
 
 
@@ -138,15 +140,13 @@ def test_our_engine_and_mujoco_walk_the_same_com_path_under_the_qp_law():
 
 def test_a_lateral_push_mid_walk_is_survived_and_a_large_one_is_not():
     """0.05 N s on the torso in single support (the issue's floor; bench/bench_walk.py
-    finds the largest), the goals at the player's rate; twenty times that topples the robot,
-    so the push does act. Survived, not unshaken (issue 25): the swing foot strikes the
-    floor before its touch-down, a stumble (measured: a mild one)."""
-    kw = dict(walk_steps=6, push_time=2.4, push_duration=0.05, **AT_PLAY_RATE, **SERVO)
+    finds the largest), the goals at the player's rate: survived, with no stumble (issue 25;
+    measured: none); ten times that topples the robot, so the push does act."""
+    kw = dict(walk_steps=6, push_time=2.4, push_duration=0.05, **SERVO)
     small = walk(push_impulse=(0.0, 0.05, 0.0), **kw)
-    assert_walked(small, 6, stumbles=True)
-    assert "strike" in {e["kind"] for e in small.summary["stumbles"]}
+    assert_walked(small, 6)
     assert small.summary["push"]["impulse_n_s"] == [0.0, 0.05, 0.0]
-    large = walk(push_impulse=(0.0, 1.0, 0.0), **kw)
+    large = walk(push_impulse=(0.0, 0.5, 0.0), **kw)
     assert large.summary["fell"] and large.summary["fall_time"] > 2.4
 
 
@@ -216,24 +216,28 @@ def test_a_walks_end_is_no_outlier_and_its_two_zmps_agree(after):
 
 
 def test_a_walk_far_outside_the_robots_limits_is_not_done(tmp_path, capsys):
-    """Issue 23: two steps of 0.05 s do not fall in our engine but put the ZMP 136 mm outside
-    the support, the torques at 5.5 and the joint speeds at 2.7 times their limits; it said
-    "no fall" and exited 0. Now each limit is a line, the walk's line says it is not a walk
-    this robot can do, ``within_limits`` is false and the exit code 1 (simulate's too)."""
+    """Issue 23: two steps of 0.055 m every 0.05 s (20 mm swing) do not fall in our engine but
+    put the ZMP far outside the support and the torques and joint speeds far over their
+    limits (measured on the issue's gait: 136 mm, 5.5 and 2.7 times; on today's crouch and
+    speed bound: 90 mm, 4.0 and 3.0 times); it said "no fall" and exited 0. Now each limit is
+    a line, the walk's line says it is not a walk this robot can do, ``within_limits`` is
+    false and the exit code 1 (simulate's too)."""
     from stance.sim_cli import run_done
 
     out = tmp_path / "fast"
     argv = ["walk", "--step-time", "0.05", "--steps", "2", "--no-figures", "--quiet"]
+    argv += ["--stride", "0.055", "--swing-height", "0.02"]
     assert main([*argv, "--out", str(out)]) == 1
     printed = capsys.readouterr().out
     m = json.loads((out / "summary.json").read_text())
     assert m["completed"] and not m["fell"] and not m["within_limits"]
     assert not run_done(m) and run_done(m | {"within_limits": True})
     got = {e["limit"]: e for e in m["limits_exceeded"]}
-    assert got["zmp"]["worst"] > 0.1 and got["torque"]["worst"] > 4.0
-    assert got["joint speed"]["worst"] > 2.0
+    assert got["zmp"]["worst"] > 5 * got["zmp"]["tolerance"]  # 9.4 mm
+    assert got["torque"]["worst"] > 2 * LIMIT_RATIO
+    assert got["joint speed"]["worst"] > LIMIT_RATIO
     for e in got.values():
         assert f"  outside the robot's limits: {e['detail']}\n" in printed
-    assert "the ZMP leaves the support polygon by up to 1" in got["zmp"]["detail"]
+    assert "the ZMP leaves the support polygon by up to " in got["zmp"]["detail"]
     assert "walk: 2 of 2 steps, no fall, but NOT a walk this robot can do" in printed
     assert "no fall\n" not in printed

@@ -260,14 +260,16 @@ def test_the_margin_in_single_support_is_the_stance_foots_when_the_swing_foot_st
 def test_four_fast_steps_on_the_servos_in_mujoco_stumble_and_four_at_the_shipped_pace_do_not(
     tmp_path, capsys
 ):
-    """MuJoCo with the servos at the bus rate: four steps of 0.35 s (the shipped 0.5 s
-    made too fast) stumble, strike the floor with the swing foot and the walk exits 1 saying
-    so; four of the shipped 0.5 s have no stumble at all and exit 0."""
+    """MuJoCo with the servos' goals at robot play's rate: four steps of 0.055 m every 0.3 s
+    with a 20 mm swing (the shipped 0.049 m every 0.6 s with 10 mm made twice as fast)
+    stumble (a stance foot off the floor) and the walk exits 1 saying so; four of the
+    shipped gait have no stumble at all and exit 0."""
     from stance.cli import main
 
     argv = ["walk", "--engine", "mujoco", "--actuation", "servo", "--control-dt", "0.005"]
     argv += ["--steps", "4", "--no-figures", "--quiet"]
-    assert main([*argv, "--step-time", "0.35", "--out", str(tmp_path / "fast")]) == 1
+    fast = ["--step-time", "0.3", "--stride", "0.055", "--swing-height", "0.02"]
+    assert main([*argv, *fast, "--out", str(tmp_path / "fast")]) == 1
     printed = capsys.readouterr().out
     m = json.loads((tmp_path / "fast" / "summary.json").read_text())
     assert m["completed"] and not m["fell"] and m["stumbled"]

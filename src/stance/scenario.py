@@ -87,6 +87,8 @@ class Scenario:
     damping_feedforward: bool = True  # inverse dynamics: the engine's implicit joint friction
     servo_feedforward: bool = True  # QP law, servos: goals offset to give the planned torque
     goal_rate: float | str = "player"  # servos: goals at robot play's rate, or [Hz]; 0: every step
+    servo_feedforward_smoothing: float = 0.05  # [s] at least; and two periods of the goal rate
+    servo_compliance_slope: int = 0  # the servos' compliance slope for this motion; 0: robot file's
     contact_kp: float = 100.0  # Baumgarte, eq. (3)
     contact_kd: float = 20.0
     position_mask: tuple[int, ...] = (0, 0, 1, 1, 1, 0)  # x y z roll pitch yaw corrected?
@@ -126,6 +128,7 @@ class Scenario:
     walk_start_time: float = 1.2  # [s] double support before the first step
     walk_end_time: float = 1.0  # [s] double support after the last step
     walk_swing_height: float = 0.02  # [m] the swing foot's clearance at mid-swing
+    walk_swing_accel: float = 0.5  # share of the swing at each end that changes its speed
     walk_clearance: float = 0.005  # [m] between the soles, in the floor's plane
     walk_zmp_margin: float = 0.01  # [m] the planned ZMP stays this far inside the support
     walk_preview: float = 1.6  # [s] the preview horizon of the LIPM's preview control
@@ -151,6 +154,7 @@ class Scenario:
     qp_limit_deceleration: float = 50.0  # [rad/s^2]
     qp_reach_margin: float = 0.01  # [fraction of the reach]
     qp_reach_deceleration: float = 2.0  # [m/s^2]
+    qp_speed_margin: float = 0.1  # servos: joint speeds <= (1 - this) x the loaded speed
     source: str = "<default>"
 
     def with_overrides(self, **kw: Any) -> Scenario:
@@ -284,6 +288,13 @@ def validate(s: Scenario) -> Scenario:
             "goal_rate",
             f"got {_short(gr)}; valid: \"player\" (robot play's rate for the robot file's bus), "
             "0 (a goal every simulation step) or a rate [Hz] >= 1",
+        )
+    slope = s.servo_compliance_slope
+    if not (_is_int(slope) and slope in (0, 2, 4, 8, 16, 32, 64, 128)):
+        fail(
+            "servo_compliance_slope",
+            f"got {_short(slope)}; valid: 0 (the robot file's) or a slope the AX-12A uses: 2, "
+            "4, 8, 16, 32, 64, 128 [tick]",
         )
     for name in FLAGS:
         if not isinstance(getattr(s, name), bool):

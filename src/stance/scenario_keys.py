@@ -51,6 +51,8 @@ TABLES: dict[str, dict[str, str]] = {
         "damping_feedforward": "damping_feedforward",
         "servo_feedforward": "servo_feedforward",
         "goal_rate": "goal_rate",
+        "servo_compliance_slope": "servo_compliance_slope",
+        "servo_feedforward_smoothing": "servo_feedforward_smoothing",
         "actuation": "actuation",
     },
     "contact": {
@@ -93,6 +95,7 @@ TABLES: dict[str, dict[str, str]] = {
         "start_time": "walk_start_time",
         "end_time": "walk_end_time",
         "swing_height": "walk_swing_height",
+        "swing_accel": "walk_swing_accel",
         "clearance": "walk_clearance",
         "zmp_margin": "walk_zmp_margin",
         "preview": "walk_preview",
@@ -115,6 +118,7 @@ TABLES: dict[str, dict[str, str]] = {
         "limit_deceleration": "qp_limit_deceleration",
         "reach_margin": "qp_reach_margin",
         "reach_deceleration": "qp_reach_deceleration",
+        "speed_margin": "qp_speed_margin",
     },
 }
 
@@ -154,6 +158,7 @@ RANGES: dict[str, tuple[float, float, bool, str]] = {
     "walk_start_time": (0.05, 60.0, True, "s"),
     "walk_end_time": (0.05, 60.0, True, "s"),
     "walk_swing_height": (0.0, 0.5, False, "m"),
+    "walk_swing_accel": (0.05, 0.5, True, "of the swing"),
     "walk_clearance": (0.0, 0.1, True, "m"),
     "walk_zmp_margin": (0.0, 0.1, True, "m"),
     "walk_preview": (0.1, 10.0, True, "s"),
@@ -174,6 +179,8 @@ RANGES: dict[str, tuple[float, float, bool, str]] = {
     "qp_limit_deceleration": (0.0, 1e6, False, "rad/s^2"),
     "qp_reach_margin": (0.0, 0.5, True, "of the reach"),
     "qp_reach_deceleration": (0.0, 1e4, False, "m/s^2"),
+    "qp_speed_margin": (0.0, 0.9, True, "of the loaded speed"),
+    "servo_feedforward_smoothing": (0.0, 1.0, True, "s"),
     "mj_friction": (0.0, 10.0, False, ""),
     "mj_impratio": (1.0, 1e4, True, ""),
 }

@@ -225,6 +225,17 @@ class ServoBank:
         return drive_torque(err, self.params)
 
 
+def loaded_speed(desc: Any) -> np.ndarray:
+    """The speed [rad/s] a servo joint may be asked for under load (n,): its velocity limit,
+    or ``servo_safety.loaded_speed_fraction`` of the servo's no-load speed at the supply
+    voltage (the AX-12A at 9 V: 0.7 x 4.63 = 3.24 rad/s), the smaller. What ``robot play``
+    checks a file against (:class:`stance.hardware.servo_map.ServoMap`) and what a plan for
+    servos is bounded by (the QP's joint speeds, less ``[qp] speed_margin``)."""
+    p = params_of(desc)
+    fraction = desc.servo_safety.loaded_speed_fraction
+    return np.array([min(j.velocity, fraction * p.no_load_speed) for j in desc.joints])
+
+
 def actuator_limits(robot: RobotModel) -> tuple[np.ndarray, np.ndarray, str]:
     """(torque (n,) [N m], speed (n,) [rad/s], where from) of the joints' actuators: the
     servos' stall torque and no-load speed at the supply voltage where the robot file has a

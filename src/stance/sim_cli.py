@@ -14,6 +14,7 @@ import numpy as np
 from stance.argtypes import finite_float, goal_rate, positive_int
 from stance.budgets import MAX_STEPS, check_simulation
 from stance.errors import ScenarioError
+from stance.hardware.trajectory_file import servo_line
 from stance.model.build import RobotModel
 from stance.motions import SCENARIO_FLAGS, check_flags
 from stance.outputs import atomic_folder, check_output_folder
@@ -183,6 +184,8 @@ def write_run(
         every = int(round(run.log.meta["control_dt"] / run.log.meta["dt"]))
         header, rows = joint_trajectory_rows(run.log, every)
         with open(tmp / "joint_trajectory.csv", "w") as fh:
+            if isinstance(run.log.meta.get("servo_bus"), dict):
+                fh.write(servo_line(run.log.meta["servo_bus"]) + "\n")
             fh.write(",".join(header) + "\n")
             for r in rows:
                 fh.write(

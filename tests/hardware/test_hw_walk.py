@@ -1,11 +1,13 @@
-"""A walk played on the servos (issue 13): the joint_trajectory.csv of ``stance walk`` (the
-QP's plan plus the servos' compliance feedforward) passes ``stance robot play --dry-run``
-and plays through the emulated bus with no fault, goal for goal inside the limits.
+"""A walk played on the servos (issues 13, 25): the joint_trajectory.csv of the shipped
+``stance walk`` (the QP's plan plus the servos' compliance feedforward, the compliance it
+assumes in its ``# servo_bus:`` line) passes ``stance robot play --dry-run`` at speed 1 and
+plays through the emulated bus with no fault, goal for goal inside the limits, the file's
+compliance written to every servo.
 
-The walk is a slow one (0.02 m strides every 1.2 s, 40 % double support): the goals of the
-faster default walk (0.10 m/s) move the knees faster than the player's loaded-speed limit
-(70 % of the no-load speed at 9 V, 3.24 rad/s), which it refuses at --speed-scale 1 and
-names the scale that fits (README, walking)."""
+Four steps of the shipped gait (0.049 m every 0.6 s, 10 mm swing, compliance slope 16): its
+goals stay within the player's loaded-speed limit (70 % of the no-load speed at 9 V,
+3.24 rad/s; the QP plans the joints within 0.8 of it). The physics twin walks it
+(docs/walking.md); this test checks the bus side."""
 
 from __future__ import annotations
 
@@ -19,17 +21,20 @@ from stance.hardware.trajectory_file import load_joint_trajectory
 
 pytestmark = pytest.mark.slow(weight=2)  # minutes of simulation: scheduled first (conftest)
 
-SLOW = ["--steps", "4", "--stride", "0.02", "--step-time", "1.2", "--dsp-ratio", "0.4"]
+SHIPPED = ["--steps", "4"]
 
 
 def test_a_walk_passes_the_dry_run_and_plays_through_the_emulator(
     capsys, emulator, tmp_path, desc, smap
 ) -> None:
     run = tmp_path / "walk"
-    args = ["walk", *SLOW, "--engine", "mujoco", "--actuation", "servo", "--control-dt", "0.005"]
+    args = ["walk", *SHIPPED, "--engine", "mujoco", "--actuation", "servo", "--control-dt", "0.005"]
     assert main([*args, "--quiet", "--no-figures", "--out", str(run)]) == 0
     capsys.readouterr()
     csv_path = run / "joint_trajectory.csv"
+    assert csv_path.read_text().startswith(
+        "# servo_bus: compliance_margin = 1, compliance_slope = 16"
+    )
     assert main(["robot", "play", str(csv_path), "--dry-run"]) == 0
     out = capsys.readouterr().out
     assert "plan:" in out
@@ -42,6 +47,12 @@ def test_a_walk_passes_the_dry_run_and_plays_through_the_emulator(
     assert rc == 0, err
     summary = json.loads(log.with_suffix(".json").read_text())
     assert summary["fault"] is None
+    assert summary["servo_settings"] == {
+        "compliance_margin": 1,
+        "compliance_slope": 16,
+        "punch": 32,
+    }
+    assert all(emulator.table(sid)[28:30] == [16, 16] for sid in smap.ids)
     records = emulator.goal_records()
     for j, c in enumerate(smap.channels):
         goals = np.array([r.goal for r in records if r.servo_id == c.id])

@@ -20,7 +20,7 @@ from stance.errors import TrajectoryFileError
 from stance.hardware import budget as bb
 from stance.hardware import options as o
 from stance.hardware import protocol as p
-from stance.hardware import session
+from stance.hardware import servo_settings, session
 from stance.hardware.bus import port_info
 from stance.hardware.player import PlayOptions, PlayReport, play
 from stance.hardware.schedule import check_trajectory, plan
@@ -134,6 +134,10 @@ def _print_report(report: PlayReport, opt: PlayOptions, log: PlayLog | None) -> 
         print(w, file=sys.stderr)
     print(f"rate: {report.rate:g} Hz ({report.rate_source})")
     print(report.watch)
+    if report.servo_settings:
+        done = "would write" if opt.dry_run else "written"
+        print(f"servo settings of the file ({done}, all servos): "
+              f"{servo_settings.describe(report.servo_settings)}")  # fmt: skip
     if opt.dry_run:
         print(f"dry run: every servo healthy; ramp {report.ramp_rows} rows; nothing sent")
         return

@@ -6,6 +6,9 @@ option validated before the port was opened:
 
 1. Health check (:mod:`stance.hardware.health`): one READ of each servo's
    control table; any unfit servo stops everything before a byte is written.
+   The servo settings the file says it was planned with (its ``# servo_bus:`` line:
+   compliance margin, slope, punch) are written with the first goals, before torque on,
+   and read back (:mod:`stance.hardware.servo_settings`).
 2. Rate: ``--rate``, or the highest whole rate at which the bus reads every
    servo every cycle (:mod:`stance.hardware.budget`; the READ cost is the
    larger of the computed and a measured one): the file is resampled to it
@@ -46,7 +49,7 @@ import numpy as np
 from stance.errors import HardwareError, HealthError, OptionError
 from stance.hardware import budget as bb
 from stance.hardware import protocol as p
-from stance.hardware import schedule
+from stance.hardware import schedule, servo_settings
 from stance.hardware.bus import Bus, PortGone, ServoFault
 from stance.hardware.health import HealthReport, health_check
 from stance.hardware.schedule import (
@@ -173,6 +176,7 @@ class Player:
         check_servo_limits(ramp, cw, ccw, smap, "ramp")
         check_servo_limits(sched, cw, ccw, smap, traj.source)
         self.report.ramp_rows = len(ramp.t)
+        self.report.servo_settings = traj.servo_bus
         return ramp, sched
 
     # ------------------------------------------------------------------ moving
@@ -265,6 +269,8 @@ class Player:
         self.watcher.note_goals(None, self._goals(ramp.speed[0]))
         self.moved = True
         self.log.row(time.monotonic(), "start", 0, 0.0, start)
+        if traj.servo_bus:  # the compliance the goals assume, before torque on
+            servo_settings.apply(self.bus, smap, traj.servo_bus)
         self.bus.set_torque(smap.ids, True)
         clipped = np.clip(q_now, smap.lower, smap.upper)  # a pose outside starts that far off
         self.watcher.reset_tracking(True, np.abs(q_now - clipped))  # watched from the ramp on

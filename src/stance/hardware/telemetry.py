@@ -204,6 +204,7 @@ class PlayReport:
     t0: float = 0.0  # [s] time.monotonic() at row 0's deadline
     warnings: list[str] = field(default_factory=list)
     health: list[dict[str, object]] = field(default_factory=list)
+    servo_settings: dict[str, int] | None = None  # what the file asked for and was written
 
 
 def stats(values: list[float]) -> dict[str, float]:

@@ -2,7 +2,10 @@
 
 Format: a header ``time,<joint>,<joint>,...`` with every joint name of the robot
 file (any order), then one row per control step: time [s], joint angles [rad].
-Blank lines and lines starting with ``#`` are ignored; a UTF-8 byte-order mark
+Blank lines and lines starting with ``#`` are ignored, but one: ``# servo_bus:
+compliance_margin = 1, compliance_slope = 16, punch = 32`` (any of the three) says the
+servo settings the file's goals were planned with (a walk's compliance feedforward
+assumes them; ``robot play`` writes them before anything moves). A UTF-8 byte-order mark
 is allowed. Rows are named by their line number in the file (lines end at
 ``\\n``; the header is line 1 when there are no comments) and fields by their
 column number (1 = time) and name.
@@ -49,6 +52,7 @@ class JointTrajectory:
     t: np.ndarray  # (N,) [s]
     q: np.ndarray  # (N, n) [rad]
     lines: np.ndarray  # (N,) line number of each row in the file
+    servo_bus: dict[str, int] | None = None  # the ``# servo_bus:`` settings, if the file has them
 
     @property
     def rate(self) -> float:
@@ -59,6 +63,34 @@ class JointTrajectory:
     def duration(self) -> float:
         """Time from the first to the last row [s]."""
         return float(self.t[-1] - self.t[0])
+
+
+SERVO_SETTINGS = {  # the ``# servo_bus:`` keys: AX-12A control-table values (e-manual ranges)
+    "compliance_margin": (0, 255),
+    "compliance_slope": (0, 254),
+    "punch": (0, 1023),
+}
+SERVO_LINE = "# servo_bus:"
+
+
+def servo_line(settings: dict[str, int]) -> str:
+    """The comment line that carries ``settings`` (the inverse of :func:`_servo_settings`)."""
+    return SERVO_LINE + " " + ", ".join(f"{k} = {int(v)}" for k, v in settings.items())
+
+
+def _servo_settings(src: str, line_no: int, line: str) -> dict[str, int]:
+    """``key = value, ...`` of a ``# servo_bus:`` line, every key known and in its range."""
+    out: dict[str, int] = {}
+    valid = ", ".join(f"{k} {lo}..{hi}" for k, (lo, hi) in SERVO_SETTINGS.items())
+    for item in line[len(SERVO_LINE) :].split(","):
+        key, eq, value = (x.strip() for x in item.partition("="))
+        if not eq or key not in SERVO_SETTINGS or key in out:
+            raise _fail(src, f"line {line_no}", f"servo_bus: {item.strip()!r}; valid: {valid}")
+        lo, hi = SERVO_SETTINGS[key]
+        if not (re.fullmatch(r"\d{1,4}", value) and lo <= int(value) <= hi):
+            raise _fail(src, f"line {line_no}", f"servo_bus: {key} = {value!r}; valid: {valid}")
+        out[key] = int(value)
+    return out
 
 
 def _fail(path: str, where: str, msg: str) -> TrajectoryFileError:
@@ -178,8 +210,14 @@ def load_joint_trajectory(path: str | Path, joint_names: Sequence[str]) -> Joint
     header: list[str] = []
     values = array("d")
     lines = array("l")
+    servo_bus: dict[str, int] | None = None
     for line_no, raw in enumerate(text.split("\n"), start=1):
         line = raw.strip()
+        if line.startswith(SERVO_LINE):
+            if servo_bus is not None:
+                raise _fail(src, f"line {line_no}", "a second servo_bus line; valid: one")
+            servo_bus = _servo_settings(src, line_no, line)
+            continue
         if not line or line.startswith("#"):
             continue
         if order is None:
@@ -213,6 +251,7 @@ def load_joint_trajectory(path: str | Path, joint_names: Sequence[str]) -> Joint
         t=t,
         q=data[:, order].copy(),
         lines=np.array(lines),
+        servo_bus=servo_bus,
     )
 
 

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stance import servo
 from stance.errors import HardwareError, OptionError, ScenarioError, TrajectoryFileError
 from stance.hardware import budget as bb
 from stance.hardware import protocol as p
@@ -36,6 +37,10 @@ from stance.hardware.schedule import Schedule, plan
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.trajectory_file import JointTrajectory
 from stance.run.reference import PlannedReference, ReplayedReference
+
+LOADED_SHARE = 0.995  # the goals' rate bound: this x robot play's loaded speed (the file
+# is written with 8 decimals and resampled linearly; a rate at the limit itself would be
+# refused by a rounding)
 
 
 def player_rate(smap: ServoMap, return_delay: float, latency: float) -> float:
@@ -127,7 +132,9 @@ def servo_goals(setup, ref, n_steps: int, every: int):
     None) for a run of ``n_steps`` steps with a controller tick every ``every``.
 
     A QP plan with the servos' feedforward is run ahead (:class:`ReplayedReference`) with
-    the feedforward smoothed over two periods of the play rate; in servo actuation its
+    the feedforward smoothed over two periods of the play rate, at least ``[control]
+    servo_feedforward_smoothing`` (50 ms: at 75 Hz, two periods, 27 ms, leave the knee's
+    drive at 94 % of stall for 40 ms at touch-downs, which robot play's load watch stops); in servo actuation its
     goals are then played at that rate (:class:`GoalStream`), unless ``goal_rate = 0`` or
     the robot file maps no joint to a servo (then a new goal every step, said so)."""
     s = setup.scenario
@@ -144,10 +151,16 @@ def servo_goals(setup, ref, n_steps: int, every: int):
         return None, ref, None
     asked = None if s.goal_rate == "player" else float(s.goal_rate)
     timing = bus_timing(desc, asked)
+    smooth = max(2.0 / timing.rate, s.servo_feedforward_smoothing)
+    limit = LOADED_SHARE * servo.loaded_speed(desc)  # what robot play checks, with a rounding
     replayed = ReplayedReference(
-        ref, setup.plan.schedule, n_steps, every, s.dt, smooth=2.0 / timing.rate
+        ref, setup.plan.schedule, n_steps, every, s.dt, smooth=smooth, speed=limit
     )
-    info = timing.to_dict() | {"feedforward_smoothing_s": 2.0 / timing.rate}
+    rates = np.abs(np.diff(replayed.goals_at, axis=0)) / replayed.control_dt
+    info = timing.to_dict() | {
+        "feedforward_smoothing_s": smooth,
+        "goal_speed_loaded_ratio_max": float(np.max(rates / servo.loaded_speed(desc), initial=0)),
+    }
     if not servos:
         return None, replayed, info | {"played": False}
     t, goals = replayed.file(s.duration)

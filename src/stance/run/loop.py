@@ -243,6 +243,13 @@ def finish(
     meta: dict[str, Any] = {"engine_settings": engine.settings(), "plan": setup.plan.notes}
     if act is not None and act.servo:
         meta["servo_max_torque"] = float(act.params.max_torque)
+    bus = getattr(setup.robot.description, "servo_bus", None)
+    if bus is not None:  # the settings the goals assume (joint_trajectory.csv says them)
+        meta["servo_bus"] = {
+            "compliance_margin": bus.compliance_margin,
+            "compliance_slope": bus.compliance_slope,
+            "punch": bus.punch,
+        }
     log = rec.log(rows, meta)
     failure = ending.detail if ending is not None else None
     events = derive_events(log, ending)

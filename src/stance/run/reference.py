@@ -169,6 +169,10 @@ class ReplayedReference:
     the contact schedule, so it can be run ahead: servos that receive goals the way
     ``robot play`` sends them (:mod:`stance.run.goal_stream`) need the whole file first.
 
+    Such goals are then held to ``speed`` per tick (a rate limiter, forward in time): the QP
+    plans the joints below it (``[qp] speed_margin``), but the feedforward adds its own
+    rate, and a file the player would refuse for 0.3 % too fast a knee is no file for servos.
+
     Where the reference is the QP's plan with the servos' feedforward, the feedforward is
     smoothed by a centred moving average over ``smooth`` [s] (two periods of the rate the
     goals will be played at): the file is resampled at that rate, and the plan's torques
@@ -184,9 +188,11 @@ class ReplayedReference:
         every: int,
         dt: float,
         smooth: float = 0.0,
+        speed: np.ndarray | None = None,
     ):
         """``ref`` at t = 0; ``schedule`` the contact schedule; ticks every ``every`` steps of
-        ``dt`` [s] before step ``n_steps``; ``smooth`` [s] (0: none)."""
+        ``dt`` [s] before step ``n_steps``; ``smooth`` [s] (0: none); ``speed`` (n,) [rad/s]:
+        the goals' rate bound (robot play's loaded speed), None: none."""
         m = -(-n_steps // every)  # the ticks the loop advances (rows 0, every, ... < n_steps)
         n, k = len(ref.joints), len(ref.sigma)
         self.joints_at = np.empty((m + 1, n))
@@ -202,8 +208,11 @@ class ReplayedReference:
         self.i = 0
         self.control_dt = every * dt
         width = int(round(smooth / self.control_dt))
-        if width > 1 and isinstance(ref, PlannedReference) and ref.servo is not None:
-            self.goals_at = smoothed_goals(ref.robot, self.joints_at, self.goals_at, width)
+        if isinstance(ref, PlannedReference) and ref.servo is not None:  # the feedforward's
+            if width > 1:
+                self.goals_at = smoothed_goals(ref.robot, self.joints_at, self.goals_at, width)
+            if speed is not None:
+                self.goals_at = rate_limited(self.goals_at, speed, self.control_dt)
 
     def file(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """(t (K,) [s], goals (K, n) [rad]) at the controller ticks up to ``duration``: the
@@ -238,3 +247,13 @@ def smoothed_goals(robot, joints: np.ndarray, goals: np.ndarray, width: int) -> 
     c = np.cumsum(np.vstack([np.zeros((1, offset.shape[1])), pad]), axis=0)
     avg = (c[width:] - c[:-width]) / width
     return np.clip(joints + avg, robot.lower, robot.upper)
+
+
+def rate_limited(goals: np.ndarray, speed: np.ndarray, dt: float) -> np.ndarray:
+    """Goals (K, n) whose step from each row to the next is at most ``speed dt`` (n,) [rad]:
+    each row moved towards its own value from the (limited) row before it."""
+    out = np.array(goals, dtype=float)
+    step = np.asarray(speed, dtype=float) * dt
+    for k in range(1, len(out)):
+        out[k] = out[k - 1] + np.clip(out[k] - out[k - 1], -step, step)
+    return out

@@ -158,6 +158,11 @@ def make_setup(s: Scenario, robot: RobotModel | None = None) -> Setup:
     damping = robot.damping.copy()
     tau_max, v_max, _ = servo.actuator_limits(robot)
     coulomb = 0.0
+    bus = getattr(robot.description, "servo_bus", None)
+    if s.servo_compliance_slope and bus is not None:  # this motion's servo setting
+        slope = replace(bus, compliance_slope=s.servo_compliance_slope)
+        desc: Any = robot.description  # a frozen dataclass of either source
+        robot = RobotModel(replace(desc, servo_bus=slope))
     if s.actuation == "servo":
         coulomb = servo.params_of(robot.description).friction
         robot = servo.servo_robot(robot)
@@ -249,7 +254,7 @@ def make_law(setup: Setup) -> Law:
             friction=s.mj_friction,
             weight=robot.total_mass * 9.81,
             torque_limits=setup.torque_limits,
-            velocity_limits=setup.velocity_limits,
+            velocity_limits=qp_speed_limits(setup),
             damping_step=damping_step(s),
             objective=s.qp_objective,
             weights=weights,
@@ -270,6 +275,16 @@ def make_law(setup: Setup) -> Law:
             setup.plan.references,
         )
     raise ScenarioError(f"{s.source}: control.law: got {s.law!r}; no such law")
+
+
+def qp_speed_limits(setup: Setup) -> np.ndarray:
+    """The QP's joint speed bounds (n,) [rad/s]: for a robot on servos, what ``robot play``
+    allows under load less ``[qp] speed_margin`` (the rest is the feedforward's, which the
+    goals add to the plan); else the actuators' limits (:func:`stance.servo.actuator_limits`)."""
+    desc = setup.robot.description
+    if getattr(desc, "servo_bus", None) is None:
+        return setup.velocity_limits
+    return servo.loaded_speed(desc) * (1.0 - setup.scenario.qp_speed_margin)
 
 
 def make_reference(setup: Setup, sigma0: np.ndarray, contacts: dyn.ContactSet):

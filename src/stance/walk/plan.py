@@ -131,6 +131,7 @@ def plan(robot: RobotModel, q0: np.ndarray, s: Scenario) -> Plan:
         gait.clearance,
         s.walk_preview,
         horizon=s.duration,
+        swing_accel=s.walk_swing_accel,
     )
     feet = tuple(robot.feet)
     phases, load = [Phase(0.0, feet)], {f: [(0.0, 1.0)] for f in feet}

@@ -2,7 +2,9 @@
 
 * **Swing feet**: from lift-off to touch-down the sole's centre moves horizontally and in yaw
   along the ramp of eq. (5a), ``s = tau - sin(2 pi tau) / 2 pi`` (zero velocity and
-  acceleration at both ends), and rises by ``64 h tau^3 (1 - tau)^3`` (the clearance ``h``
+  acceleration at both ends), or with ``[walk] swing_accel`` below 0.5 along a ramp that
+  cruises between two half-cosine speed changes (a lower peak speed for the servos,
+  :func:`swing_ramp`), and rises by ``64 h tau^3 (1 - tau)^3`` (the clearance ``h``
   at mid-swing; zero height, velocity and acceleration at both ends: it lands flat and at
   rest). Where the straight path would pass the stance sole closer than the clearance, it
   bows outward by the same bump.
@@ -43,6 +45,27 @@ def ramp(tau: float) -> float:
     return tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
 
 
+def swing_ramp(tau: float, accel: float = 0.5) -> float:
+    """The swing's horizontal progress in [0, 1]: its speed rises along a half cosine over the
+    first ``accel`` of the swing, holds, and falls over the last ``accel`` (zero speed and
+    acceleration at both ends). ``accel = 0.5`` is eq. (5a)'s ramp (peak speed 2 x the mean);
+    a smaller one moves the foot at a lower peak speed, ``1 / (1 - accel)`` x the mean (0.25:
+    1.33), with higher accelerations, ``pi / (2 accel (1 - accel))`` x the mean over the swing."""
+    tau = min(max(tau, 0.0), 1.0)
+    if accel >= 0.5:
+        return ramp(tau)
+    peak = 1.0 / (1.0 - accel)
+
+    def rise(x: float) -> float:  # integral of peak (1 - cos(pi x / accel)) / 2
+        return 0.5 * peak * (x - accel / np.pi * np.sin(np.pi * x / accel))
+
+    if tau <= accel:
+        return rise(tau)
+    if tau >= 1.0 - accel:
+        return 1.0 - rise(1.0 - tau)
+    return rise(accel) + peak * (tau - accel)
+
+
 def bump(tau: float) -> float:
     tau = min(max(tau, 0.0), 1.0)
     return 64.0 * tau**3 * (1.0 - tau) ** 3
@@ -81,13 +104,16 @@ class WalkReferences:
         clearance: float,
         preview: float = 1.6,
         horizon: float = 0.0,
+        swing_accel: float = 0.5,
     ):
-        """``horizon`` [s]: the run's duration, when it goes on after the walk's ``t_end``."""
+        """``horizon`` [s]: the run's duration, when it goes on after the walk's ``t_end``;
+        ``swing_accel``: see :func:`swing_ramp`."""
         self.robot, self.steps, self.start, self.t_end = robot, steps, start, t_end
         self._memo: dict[tuple, tuple] = {}  # (what, foot, t) -> value: a tick asks many times
         self._by_foot = _steps_by_foot(steps)
         self._turns: dict[float, tuple[np.ndarray, np.ndarray]] = {}  # see _turn
         self.height, self.floor_z, self.T = height, floor_z, T
+        self.swing_accel = swing_accel
         self.sole_size, self.clearance = sole_size, clearance
         model, data = robot.model, robot.data
         pin.framesForwardKinematics(model, data, q0)
@@ -154,7 +180,7 @@ class WalkReferences:
 
     def _swing_xy(self, s: Footstep, tau: float, d: float) -> tuple[float, float, float]:
         a, b = np.array(s.start), np.array(s.land)
-        r = ramp(tau)
+        r = swing_ramp(tau, self.swing_accel)
         xy = a[:2] + r * (b[:2] - a[:2])
         side = np.sign(rotation(-b[2]) @ (b[:2] - np.array(self._rest(s.stance, s.t_lift)[:2])))[1]
         xy = xy + side * d * bump(tau) * (rotation(a[2] + r * (b[2] - a[2])) @ np.array([0.0, 1.0]))
