@@ -280,3 +280,19 @@ def test_the_goal_offset_inverts_the_compliance_law(p):
         else:  # half a tick beyond the margin: the law's first or second level
             assert p.punch * p.stall_torque - 1e-12 <= whole <= (p.punch + step) * p.stall_torque
         assert np.sign(e) == np.sign(tau)
+
+
+def test_a_walks_continuous_torque_is_its_rms_against_a_fifth_of_stall(robot):
+    """The AX-12A e-manual: stable motions with loads of 1/5 of the stall torque or less; at
+    9 V the stall torque is 1.125 N m, so the budget is 0.225 N m. A joint holding 0.3 N m
+    for half the rows and 0 for the rest has an RMS of 0.3 / sqrt 2."""
+    from stance.walk.metrics import continuous_torque
+
+    assert robot.description.servo_bus.continuous_torque_fraction == 0.2
+    tau = np.zeros((100, robot.nv))
+    knee = 6 + robot.joint_names.index("l_knee")
+    tau[::2, knee] = 0.3
+    got = continuous_torque({"tau": tau}, robot, np.ones(100, dtype=bool))
+    assert got["budget_nm"] == pytest.approx(0.225)
+    assert got["joint"] == "l_knee" and got["rms_nm"] == pytest.approx(0.3 / np.sqrt(2))
+    assert got["rms_ratio_max"] == pytest.approx(0.3 / np.sqrt(2) / 0.225)

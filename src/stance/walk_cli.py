@@ -146,6 +146,14 @@ def print_walk(summary: dict[str, Any]) -> None:
         f"{(clear or 0.0) * 1e3:.1f} mm; joint speed {summary['joint_speed_limit_ratio_max']:.2f}"
         f" of the limit; torque {summary['torque_limit_ratio_max']:.2f} of the limit"
     )
+    budget = summary.get("continuous_torque")
+    if budget:
+        over = "over" if budget["rms_ratio_max"] > 1 else "within"
+        print(
+            f"    continuous torque: {budget['joint']} RMS {budget['rms_nm']:.3f} N m = "
+            f"{budget['rms_ratio_max']:.2f} x the servos' budget of {budget['budget_nm']:.3f} "
+            f"N m ({over} it; {budget['source']})"
+        )
     events = summary.get("stumbles") or []
     worst: dict[str, dict[str, Any]] = {}  # the worst of each kind
     for e in events:

@@ -48,6 +48,10 @@ class ServoBus:
     armature: float = 0.0  # [kg m^2] reflected rotor + gear inertia at the joint
     friction: float = 0.0  # [N m] Coulomb friction of the gearbox at the joint
     # The bus as robot play will find it (the rate a simulated walk's goals arrive at).
+    # Continuous load: "Stable motions are possible with robots designed for loads with 1/5
+    # or less of the stall torque" (ROBOTIS e-manual, AX-12A); a walk reports its RMS torque
+    # against this share of the stall torque at the supply voltage.
+    continuous_torque_fraction: float = 0.2
     return_delay_us: float = 500.0  # [us] Return Delay Time (5) of the servos: factory 250 x 2
     latency_ms: float = 0.0  # [ms] the adapter's latency timer (0: a UART or a pseudo-terminal)
 
@@ -71,6 +75,7 @@ _BUS_RANGES = {  # [servo_bus] key -> RANGES entry
     "gear_ratio": "gear_ratio",
     "armature": "armature",
     "friction": "friction",
+    "continuous_torque_fraction": "fraction",
     "return_delay_us": "return_delay_us",
     "latency_ms": "latency_ms",
 }

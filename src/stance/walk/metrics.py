@@ -160,6 +160,30 @@ def phase_margins(log, t_ok: float, weight: float) -> dict[str, float | None]:
     return out
 
 
+def continuous_torque(log, robot: RobotModel, rows: np.ndarray) -> dict[str, Any] | None:
+    """Each joint's RMS torque over ``rows`` against the servos' continuous budget
+    (``[servo_bus] continuous_torque_fraction`` of the stall torque at the supply voltage:
+    the AX-12A e-manual's 1/5), the worst joint; None for a robot without servos. Reported,
+    not a limit: a servo over it heats, it does not stop (its own 70 deg C alarm does)."""
+    bus = getattr(robot.description, "servo_bus", None)
+    arrays = getattr(log, "arrays", log)
+    if bus is None or not rows.any() or "tau" not in arrays:  # a log without torques
+        return None
+    stall = float(actuator_limits(robot)[0][0])
+    limit = bus.continuous_torque_fraction * stall
+    rms = np.sqrt(np.mean(log["tau"][rows, 6:] ** 2, axis=0))
+    j = int(np.argmax(rms))
+    return {
+        "budget_nm": limit,
+        "source": "1/5 of stall: the AX-12A e-manual's load for stable motions"
+        if bus.continuous_torque_fraction == 0.2
+        else f"{bus.continuous_torque_fraction:g} of stall (servo_bus.continuous_torque_fraction)",
+        "rms_ratio_max": float(rms[j] / limit),
+        "joint": robot.joint_names[j],
+        "rms_nm": float(rms[j]),
+    }
+
+
 def walk_metrics(
     log, robot: RobotModel, notes: dict[str, Any], failure: str | None, duration: float
 ) -> dict[str, Any]:
@@ -200,6 +224,7 @@ def walk_metrics(
     ok_rows = t <= t_ok
     ratio = np.abs(log["v"][ok_rows, 6:]) / vmax
     exceeded = limits_exceeded(log, robot, float(t_ok))
+    budget = continuous_torque(log, robot, ok_rows)
     clear = [r["swing_clearance_m"] for r in per_step if "swing_clearance_m" in r]
     slip = [r["slip_m"] for r in per_step if "slip_m" in r]
     return {
@@ -219,6 +244,7 @@ def walk_metrics(
             (r["landing_error_m"] for r in per_step if "landing_error_m" in r), default=None
         ),
         "joint_speed_limit_ratio_max": float(ratio.max()) if ratio.size else 0.0,
+        "continuous_torque": budget,
         "within_limits": not exceeded,
         "limits_exceeded": exceeded,
         "stumbled": bool(severe(events)),
