@@ -110,3 +110,14 @@ def test_the_goals_rate_limiter_holds_every_step_and_leaves_slower_goals_alone()
     out = rate_limited(goals, np.array([3.0, 3.0]), 1e-3)
     assert np.abs(np.diff(out, axis=0)).max(axis=0) == pytest.approx([3e-3, 1e-4])
     assert np.array_equal(out[:, 1], goals[:, 1]) and out[0, 0] == goals[0, 0]
+
+
+def test_the_plan_and_the_player_share_one_loaded_speed(robot):
+    """The QP's bound for a robot on servos and the player's check come from the same
+    numbers: ``servo.loaded_speed`` is the servo map's ``velocity_loaded`` (3.24 rad/s at
+    9 V for the AX-12A), joint for joint."""
+    from stance.servo import loaded_speed
+
+    smap = ServoMap.from_description(robot.description)
+    assert np.allclose(loaded_speed(robot.description)[smap.columns], smap.velocity_loaded)
+    assert smap.velocity_loaded[0] == pytest.approx(0.7 * 59 * 2 * np.pi / 60 * 9 / 12)

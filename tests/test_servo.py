@@ -215,6 +215,8 @@ def _bioloid_toml() -> dict:
         ("torque_limit", 1.5),
         ("armature", -1e-3),
         ("friction", "0.1"),
+        ("backlash", -0.01),
+        ("latency_ms", 300.0),
     ],
 )
 def test_bad_servo_parameters_are_one_line_errors(key, value):
@@ -296,3 +298,24 @@ def test_a_walks_continuous_torque_is_its_rms_against_a_fifth_of_stall(robot):
     assert got["budget_nm"] == pytest.approx(0.225)
     assert got["joint"] == "l_knee" and got["rms_nm"] == pytest.approx(0.3 / np.sqrt(2))
     assert got["rms_ratio_max"] == pytest.approx(0.3 / np.sqrt(2) / 0.225)
+
+
+def test_backlash_holds_the_torque_back_while_the_motor_crosses_the_play(robot):
+    """0.008 rad of play at full drive: the unloaded motor turns at the no-load speed (4.63
+    rad/s at 9 V), so after a reversal no torque reaches the joint for 0.008 / 4.63 = 1.73 ms
+    (two steps of 1 ms) and then all of it; at half the drive, twice as long. The first drive
+    finds the gears engaged, and 0 (the default) changes nothing."""
+    from dataclasses import replace
+
+    from stance.servo import Backlash
+
+    p = replace(ServoParams.from_bus(robot.description.servo_bus), backlash=0.008)
+    gate = Backlash(2, p)
+    full = np.array([p.stall_torque, 0.5 * p.stall_torque])
+    assert np.array_equal(gate(full, 1e-3), full)  # engaged from the start
+    passed = [gate(-full, 1e-3) for _ in range(5)]
+    first = [next(i for i, x in enumerate(passed) if x[j] != 0) for j in range(2)]
+    assert first == [int(np.ceil(0.008 / p.no_load_speed / 1e-3)), 4]  # 1.73 ms, 3.46 ms
+    assert np.array_equal(passed[-1], -full)
+    none = Backlash(2, replace(p, backlash=0.0))
+    assert np.array_equal(none(-full, 1e-3), -full)

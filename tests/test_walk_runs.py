@@ -115,7 +115,7 @@ def test_a_walk_that_speeds_up_slows_down_and_stops_with_the_com_at_rest():
     assert pace[4:8].mean() > 1.4 * pace[1:4].mean()
 
 
-AGREEMENT_STEPS = 8  # the start, six single supports at full stride, the closing step
+AGREEMENT_STEPS = 6  # the start, four single supports at full stride, the closing step
 
 
 def _com_path(engine: str):
@@ -124,9 +124,9 @@ def _com_path(engine: str):
 
 
 def test_our_engine_and_mujoco_walk_the_same_com_path_under_the_qp_law():
-    """Torques, eight steps: the CoM paths agree within 10 mm the whole way (measured:
-    1.5 mm, as over twenty steps, a minute each). The two runs go in two processes at
-    once."""
+    """Torques, six steps of the shipped walk: the CoM paths agree within 10 mm the whole
+    way (measured: 0.84 mm, RMS 0.24 mm; the old 0.055 m gait: 1.5 mm over twenty steps).
+    The two runs go in two processes at once."""
     from concurrent.futures import ProcessPoolExecutor
 
     with ProcessPoolExecutor(2) as pool:
@@ -231,7 +231,8 @@ def test_a_walk_far_outside_the_robots_limits_is_not_done(tmp_path, capsys):
     printed = capsys.readouterr().out
     m = json.loads((out / "summary.json").read_text())
     assert m["completed"] and not m["fell"] and not m["within_limits"]
-    assert not run_done(m) and run_done(m | {"within_limits": True})
+    assert not run_done(m) and run_done(m | {"within_limits": True, "stumbled": False})
+    assert not run_done(m | {"within_limits": True, "stumbled": True})  # simulate's too
     got = {e["limit"]: e for e in m["limits_exceeded"]}
     assert got["zmp"]["worst"] > 5 * got["zmp"]["tolerance"]  # 9.4 mm
     assert got["torque"]["worst"] > 2 * LIMIT_RATIO

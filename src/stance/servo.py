@@ -29,9 +29,12 @@ at the output shaft::
 * The gearbox adds a reflected inertia ``armature`` and a Coulomb ``friction`` to every
   joint (robot file ``[servo_bus]``, defaults 0: not measured).
 
+* The gear train's play (``backlash``, default 0: not measured) delays the torque after
+  each reversal of the drive (:class:`Backlash`).
+
 Assumptions (not from ROBOTIS): the H-bridge always conducts (inside the margin the
 motor is short-circuited, so the back-EMF still brakes); the compliance law runs at the
-simulation step; no current limit besides the torque limit; no backlash.
+simulation step; no current limit besides the torque limit.
 """
 
 from __future__ import annotations
@@ -72,6 +75,7 @@ class ServoParams:
     armature: float  # [kg m^2]
     friction: float  # [N m]
     line_damping: float  # [N m s/rad] stall torque / no-load speed (voltage independent)
+    backlash: float = 0.0  # [rad] the gear train's play at the output
 
     @classmethod
     def from_bus(cls, bus: ServoBus) -> ServoParams:
@@ -91,6 +95,7 @@ class ServoParams:
             armature=bus.armature,
             friction=bus.friction,
             line_damping=bus.stall_torque / no_load,
+            backlash=bus.backlash,
         )
 
     @property
@@ -207,12 +212,41 @@ def servo_robot(robot: RobotModel) -> RobotModel:
     return RobotModel(servo_description(robot.description))
 
 
+class Backlash:
+    """The gear train's play (``[servo_bus] backlash`` [rad] at the output): when the drive
+    reverses, the motor first turns through the play, unloaded, at ``|u|`` x its no-load
+    speed, and no torque reaches the joint until it has (a dead time of ``backlash / (|u|
+    omega_0)``, 1.7 ms for 0.008 rad at full drive and 9 V). The first drive finds the gears
+    engaged. Assumptions: the rotor's inertia is neglected while it crosses; the potentiometer
+    is on the output, so the compliance law sees the joint, not the motor."""
+
+    def __init__(self, n: int, params: ServoParams):
+        self.params = params
+        self.sign = np.zeros(n)  # the direction the gears are engaged in (0: not yet)
+        self.gap = np.zeros(n)  # [rad] play left to cross
+
+    def __call__(self, drive: np.ndarray, dt: float) -> np.ndarray:
+        """The torque [N m] that reaches the joints for ``drive`` (n,) this step."""
+        p = self.params
+        if p.backlash <= 0:
+            return drive
+        s = np.sign(drive)
+        reversed_ = (s != 0) & (s != self.sign)
+        self.gap[reversed_ & (self.sign != 0)] = p.backlash
+        self.sign[reversed_] = s[reversed_]
+        crossing = self.gap > 0
+        self.gap[crossing] -= np.abs(drive[crossing]) / p.stall_torque * p.no_load_speed * dt
+        return np.where(crossing, 0.0, drive)
+
+
 class ServoBank:
-    """The servos of every joint: set-points (the only state) and the compliance law."""
+    """The servos of every joint: set-points and the gears' play (the state) and the
+    compliance law."""
 
     def __init__(self, params: ServoParams, q0: np.ndarray):
         self.params = params
         self.setpoint = np.array(q0, dtype=float)  # [rad] (n,)
+        self.backlash = Backlash(len(self.setpoint), params)
 
     def drive(
         self, goal: np.ndarray, q: np.ndarray, dt: float, speed: np.ndarray | None = None
@@ -222,7 +256,7 @@ class ServoBank:
         angles ``q`` [rad].  (n,)"""
         self.setpoint = advance_setpoint(self.setpoint, goal, self.params, dt, speed)
         err = error_ticks(self.setpoint, q, self.params.resolution)
-        return drive_torque(err, self.params)
+        return self.backlash(drive_torque(err, self.params), dt)
 
 
 def loaded_speed(desc: Any) -> np.ndarray:

@@ -249,10 +249,15 @@ def print_summary(summary: dict[str, Any], out: Path | None = None) -> None:
 
 
 def run_done(summary: dict[str, Any]) -> bool:
-    """A run that is done (exit 0): it reached its end, and a walk did not fall nor leave
-    the robot's limits by far (``within_limits``, :mod:`stance.walk.metrics`)."""
+    """A run that is done (exit 0): it reached its end, and a walk did not fall, leave the
+    robot's limits by far (``within_limits``, :mod:`stance.walk.metrics`) nor stumble
+    (``stumbled``, :mod:`stance.walk.stumbles`): ``stance simulate`` of a walk as ``stance
+    walk``."""
     return bool(
-        summary["completed"] and not summary.get("fell") and summary.get("within_limits", True)
+        summary["completed"]
+        and not summary.get("fell")
+        and summary.get("within_limits", True)
+        and not summary.get("stumbled")
     )
 
 

@@ -214,7 +214,7 @@ def _walk(args: argparse.Namespace) -> int:
     print_summary(run.summary, out)
     print_walk(run.summary)
     print(f"  see it in 3-D: stance view {shlex.quote(str(out))}")
-    return 0 if run_done(run.summary) and not run.summary.get("stumbled") else 1
+    return 0 if run_done(run.summary) else 1
 
 
 def register(sub: argparse._SubParsersAction) -> None:

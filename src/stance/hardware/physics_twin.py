@@ -143,6 +143,7 @@ class Twin:
         law = self._servo_params(b.torque_limit, b.compliance_margin, b.compliance_slope, b.punch)
         self.groups = [(np.arange(n), law, law)]  # (servos, CCW law, CW law)
         self.drive = np.zeros(n)  # [N m] in the servos' tick direction
+        self.backlash = servo.Backlash(n, self.params)  # the gears' play, by drive reversal
         self.t0, self.k = now, 0  # the bus time of step 0, steps taken
         self.busy = 0.0  # [s] wall time spent stepping
         self.lag_max = self.lag_sum = 0.0
@@ -228,7 +229,7 @@ class Twin:
             else:
                 drive[idx] = np.where(e > 0, servo.drive_torque(e, ccw), servo.drive_torque(e, cw))
         drive *= self.on
-        d.qfrc_applied[self.dadr] = self.sign * drive
+        d.qfrc_applied[self.dadr] = self.sign * self.backlash(drive, self.dt)
         for _ in range(self.substeps):
             mujoco.mj_step(m, d)
         self.k += 1

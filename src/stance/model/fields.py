@@ -43,6 +43,7 @@ RANGES: dict[str, tuple[float, float, bool, str]] = {
     "gear_ratio": (0.0, 1e5, False, ""),
     "friction": (0.0, 1e4, True, "N m"),
     "fraction": (0.0, 1.0, False, ""),
+    "backlash": (0.0, 0.2, True, "rad"),
     "return_delay_us": (0.0, 508.0, True, "us"),  # Return Delay Time (5): 0..254 x 2 us
     "latency_ms": (0.0, 255.0, True, "ms"),  # a USB adapter's latency timer: 1..255 ms
     "sole_friction": (0.0, 10.0, False, ""),

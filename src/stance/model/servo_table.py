@@ -47,6 +47,7 @@ class ServoBus:
     moving_speed: int = 0  # [moving_speed_unit_rpm] 0 = no speed control (32)
     armature: float = 0.0  # [kg m^2] reflected rotor + gear inertia at the joint
     friction: float = 0.0  # [N m] Coulomb friction of the gearbox at the joint
+    backlash: float = 0.0  # [rad] the gear train's play at the output (stance.servo.Backlash)
     # The bus as robot play will find it (the rate a simulated walk's goals arrive at).
     # Continuous load: "Stable motions are possible with robots designed for loads with 1/5
     # or less of the stall torque" (ROBOTIS e-manual, AX-12A); a walk reports its RMS torque
@@ -75,6 +76,7 @@ _BUS_RANGES = {  # [servo_bus] key -> RANGES entry
     "gear_ratio": "gear_ratio",
     "armature": "armature",
     "friction": "friction",
+    "backlash": "backlash",
     "continuous_torque_fraction": "fraction",
     "return_delay_us": "return_delay_us",
     "latency_ms": "latency_ms",
