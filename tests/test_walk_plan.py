@@ -316,3 +316,20 @@ def test_a_walk_far_outside_the_robots_limits_is_not_within_them(robot):
     assert got["floor force"]["worst"] == pytest.approx(0.03)
     assert m["zmp_min_margin_m_per_phase"]["double"] == 0.0  # the soles' corners: all at 0
     assert limits_exceeded(_Log(A, meta), robot, 1.15) == []  # a fall at 1.15 s: before all
+
+
+def test_the_swing_ramp_cruises_at_its_stated_peak_speed():
+    """``swing_ramp(tau, a)``: from 0 to 1 with zero speed at both ends; its peak speed is
+    1 / (1 - a) x the mean (a = 0.25: 4/3), its peak acceleration pi / (2 a (1 - a)); at
+    a = 0.5 it is eq. (5a)'s ramp itself. By finite differences on a fine grid."""
+    from stance.walk.references import ramp, swing_ramp
+
+    tau = np.linspace(0.0, 1.0, 20001)
+    for a in (0.5, 0.25, 0.1):
+        s = np.array([swing_ramp(x, a) for x in tau])
+        v, acc = np.gradient(s, tau), np.gradient(np.gradient(s, tau), tau)
+        assert s[0] == 0.0 and s[-1] == pytest.approx(1.0, abs=1e-12)
+        assert abs(v[0]) < 1e-3 and abs(v[-1]) < 1e-3
+        assert v.max() == pytest.approx(1.0 / (1.0 - a), rel=1e-6)
+        assert np.abs(acc).max() == pytest.approx(np.pi / (2 * a * (1 - a)), rel=1e-3)
+    assert all(swing_ramp(x, 0.5) == ramp(x) for x in tau[::100])

@@ -148,7 +148,6 @@ class Scenario:
     qp_arms: float = 1e-2
     qp_posture: float = 1e-4
     qp_internal_forces: float = 1e-6
-    qp_torque_rate: float = 0.0  # [s^2/(N m)^2] the joint torques' change from the last tick
     qp_min_normal_force: float = 0.01  # [fraction of the weight]
     qp_cop_margin: float = 0.1  # [fraction of the sole's half-sizes]
     qp_limit_deceleration: float = 50.0  # [rad/s^2]

@@ -76,7 +76,6 @@ class QPWeights:
     arms: float = 1e-2  # the arms' joint PD to 0 (the paper's)
     posture: float = 1e-4  # the legs' joints toward their initial angles (regularisation)
     internal_forces: float = 1e-6  # [1/N^2] the internal contact forces z
-    torque_rate: float = 0.0  # [s^2/(N m)^2] the joint torques' rate (tau - tau_last) / T
 
 
 @dataclass(frozen=True)
@@ -148,8 +147,6 @@ class QPLaw:
         self._tiled: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (gains, k) -> tiled
         self._cones: tuple[Any, dict[str, np.ndarray]] = (None, {})  # (settings, U per foot)
         self._a0 = np.zeros(robot.nv)
-        self._tau_last: np.ndarray | None = None  # (n,) [N m] the last tick's joint torques
-        self._torque_rows: tuple[slice, np.ndarray] = (slice(0), np.zeros(0))
 
     # ------------------------------------------------------------------------ the tick
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, contacts: dyn.ContactSet):
@@ -173,7 +170,6 @@ class QPLaw:
         tau = np.zeros(nv)
         tau[6:] = rhs[6:] - ct.Jc[:, 6:].T @ F
         self.problem = prob
-        self._tau_last = tau[6:].copy()
         active = _active_rows(prob) if status == "solved" else -1
         diag = {"qp_status": float(STATUS["solved" if status == "solved" else "fallback"])}
         diag["qp_active"] = float(active)
@@ -202,12 +198,6 @@ class QPLaw:
         else:
             self._tasks(tasks, q, v, cmd, contacts, self._t)
         tasks.add_diagonal(nv, nx, w.internal_forces)
-        if w.torque_rate > 0 and self._tau_last is not None:  # ||(T x + c - tau_last) / T||^2
-            sl, c = self._torque_rows
-            T = rows[sl]
-            wt = w.torque_rate / st.period**2
-            Hq += wt * (T.T @ T)
-            gq += wt * (T.T @ (c - self._tau_last))
         tasks.add_diagonal(0, nv, 1e-12)
         k = len(contacts.feet)
         kp, kd = self._gains_tiled(k)
@@ -323,7 +313,6 @@ class QPLaw:
         C[rows, :nv] = Hd - Jj @ G
         C[rows, nv:] = -Jj @ N
         c = terms.h[6:] - Jj @ f0
-        self._torque_rows = (rows, c)  # tau_j = C[rows] x + c
         lo[rows] = -st.torque_limits - c
         hi[rows] = st.torque_limits - c
         r0 += n

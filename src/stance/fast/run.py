@@ -24,7 +24,7 @@ from stance.fast._abi import KINDS, LAWS, OBJECTIVES, UnsupportedError, _se3_row
 from stance.fast.setup import QPSetup, RunSetup
 from stance.zmp import sole_corners_world
 
-SUPPORTED = {"engine": "stance", "actuation": "torque", "qp_torque_rate": 0.0}
+SUPPORTED = {"engine": "stance", "actuation": "torque"}
 
 
 def unsupported(setup) -> str | None:

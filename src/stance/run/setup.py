@@ -247,7 +247,6 @@ def make_law(setup: Setup) -> Law:
             arms=s.qp_arms,
             posture=s.qp_posture,
             internal_forces=s.qp_internal_forces,
-            torque_rate=s.qp_torque_rate,
         )
         settings = QPSettings(
             period=s.control_dt,

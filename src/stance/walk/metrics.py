@@ -38,7 +38,7 @@ import numpy as np
 from stance.legs import leg_length
 from stance.model.build import RobotModel
 from stance.servo import actuator_limits
-from stance.walk.stumbles import on_floor, severe, stumbles
+from stance.walk.stumbles import landing_error, on_floor, severe, stumbles
 from stance.zmp import MIN_NORMAL_FORCE, floor_support_margin
 
 FALL_TILT = np.deg2rad(30.0)  # [rad]
@@ -206,9 +206,7 @@ def walk_metrics(
         if swing.any():
             row["swing_clearance_m"] = float(log["sole_height"][swing, k].min(axis=1).max())
         if stance.any() and t[-1] >= st["t_land"]:
-            j = int(np.searchsorted(t, st["t_land"] - 1e-12))
-            c = log["sole_corners"][j, k].mean(axis=0)
-            row["landing_error_m"] = float(np.linalg.norm(c[:2] - np.asarray(st["land"][:2])))
+            row["landing_error_m"] = landing_error(log, t, k, st)[1]
             row["slip_m"] = float(log["sole_slip"][stance, k].max())
         per_step.append(row)
     start = log["torso_pos"][0, :2]

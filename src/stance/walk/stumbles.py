@@ -114,16 +114,21 @@ def _strikes(log, steps, feet, t, ok, weight) -> list[dict[str, Any]]:
     return out
 
 
+def landing_error(log, t: np.ndarray, k: int, step: dict[str, Any]) -> tuple[int, float]:
+    """(the touch-down's row, the distance [m] in the floor plane from foot ``k``'s sole centre
+    there to the step's planned footprint)."""
+    j = min(int(np.searchsorted(t, step["t_land"] - 1e-12)), len(t) - 1)
+    c = log["sole_corners"][j, k].mean(axis=0)
+    return j, float(np.linalg.norm(c[:2] - np.asarray(step["land"][:2], dtype=float)))
+
+
 def _landings(log, steps, feet, t, t_ok, leg) -> list[dict[str, Any]]:
     out = []
     bound = LANDING_ERROR * leg
     for st in steps:
         if st["t_land"] > t_ok + 1e-12 or st["t_land"] > t[-1] + 1e-12:
             continue
-        k = feet.index(st["foot"])
-        j = min(int(np.searchsorted(t, st["t_land"] - 1e-12)), len(t) - 1)
-        c = log["sole_corners"][j, k].mean(axis=0)
-        err = float(np.linalg.norm(c[:2] - np.asarray(st["land"][:2], dtype=float)))
+        j, err = landing_error(log, t, feet.index(st["foot"]), st)
         if err > bound * PAST:
             out.append(_event(
                 "landing", t[j], steps, st["foot"], err, bound, "m",
