@@ -256,7 +256,8 @@ def test_what_is_not_compiled_says_so(robot, paper, override):
 
 def test_a_walk_is_not_compiled(robot):
     """A walk's plan replaces the torso and foot trajectories by world references, which
-    the compiled controller does not follow: it says so, and auto runs Python."""
+    the compiled loop follows under the QP law only (tests/test_fast_walk.py): under
+    another law it says so, and auto runs Python."""
     s = load_scenario("walk").with_overrides(law="inverse-dynamics", joint_limits=False)
     setup = make_setup(s, robot)
     reason = CompiledEngine.supports(setup)

@@ -185,16 +185,6 @@ def test_a_failed_solve_falls_back_the_same_way(robot, paper_run):
     assert worst["fallback"] == len(rows), worst
 
 
-def test_a_walk_under_the_qp_law_is_not_compiled(robot):
-    """A walk's world references (its CoM and world swing-foot tasks) stay Python-only."""
-    s = load_scenario("walk").with_overrides(law="qp", joint_limits=False)
-    setup = make_setup(s, robot)
-    reason = CompiledEngine.supports(setup)
-    assert reason is not None and "world references" in reason
-    with pytest.raises(_abi.UnsupportedError, match="world references"):
-        make_qp_setup(setup, make_law(setup))
-
-
 def test_the_qp_setup_goes_with_the_qp_law_only(robot):
     """A QP law without its settings, or settings for another law, is refused before the
     library is asked anything; a model built without them cannot run the QP tick."""

@@ -20,7 +20,7 @@ import pinocchio as pin
 
 from stance.engines import native
 from stance.engines.base import StepFailed, StepOutput
-from stance.fast import _abi, _lib
+from stance.fast import _abi, _lib, walk
 from stance.fast import library as fast
 from stance.fast.run import failure, make_qp_setup, make_run_setup, unsupported
 
@@ -47,6 +47,7 @@ class CompiledEngine:
         self._model: _lib.CompiledModel | None = None
         self.q, self.v = setup.q0.copy(), np.zeros(setup.robot.nv)
         self.contacts: Any = None
+        self._summary: dict[str, Any] = {}
 
     @staticmethod
     def supports(setup) -> str | None:
@@ -76,9 +77,17 @@ class CompiledEngine:
             raise _abi.kinematics_error(res.status, res.value)
         rows = res.rows
         for key, val in A.items():
-            recorder.A[RENAMED.get(key, key)][:rows] = val[:rows]
+            if key not in _abi.PLAN_KEYS:  # the servo goals' (stance.fast.walk)
+                recorder.A[RENAMED.get(key, key)][:rows] = val[:rows]
         for key, (value, _) in FIXED_ARRAYS.items():
             recorder.A[key][:rows] = value
+        if setup.plan.references is not None:  # a walk (stance.fast.walk)
+            recorder.A["torso_ref"][:rows] = walk.torso_ref(setup, rows)
+        goals = walk.servo_goals(setup, A, rows) if rows else None
+        if goals is not None:
+            recorder.A["servo_goal"][:rows] = goals[0]
+            recorder.goals_recorded = True
+            self._summary = {} if goals[1] is None else {"servo_goals": goals[1]}
         self._phases(setup, recorder, cm, A, res)
         t = res.step * s.dt
         stop = failure(res.status, t, res.value, s.max_contact_error)
@@ -177,7 +186,7 @@ class CompiledEngine:
         return native.settings(self.setup.baumgarte, self.setup.scenario.joint_limits)
 
     def summary_items(self) -> dict[str, Any]:
-        return {}
+        return dict(self._summary)
 
     def close(self) -> None:
         self._model = None

@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 6  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 7  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -65,7 +65,11 @@ LOG_KEYS = (
     "limit_active",
     "law_status",
     "law_active",
+    "plan_tau",
+    "plan_v",
 )
+
+PLAN_KEYS = ("plan_tau", "plan_v")  # the QP plan's ticks (stance.fast.walk), not a log row's
 
 
 class UnsupportedError(StanceError):
@@ -145,6 +149,12 @@ class _Config(C.Structure):
         ("limit_dt", C.c_double),
         ("other_q0", P_DBL),
         ("joint_limits", C.c_int),
+        ("n_ref_rows", C.c_int),
+        ("ref_row", P_INT),
+        ("ref_rel", P_DBL),
+        ("ref_world", P_DBL),
+        ("ref_com", P_DBL),
+        ("plan_presolve", C.c_int),
     ]
 
 
@@ -196,6 +206,7 @@ class _QPConfig(C.Structure):
         ("w_torso_height", C.c_double),
         ("w_torso_orientation", C.c_double),
         ("w_swing_foot", C.c_double),
+        ("w_com", C.c_double),
         ("w_arms", C.c_double),
         ("w_posture", C.c_double),
         ("w_internal_forces", C.c_double),

@@ -21,6 +21,7 @@ from stance.fast._abi import (
     LAWS,
     LOG_KEYS,
     OK,
+    PLAN_KEYS,
     QP_NOT_CONFIGURED,
     TRANSFERS,
     UnsupportedError,
@@ -50,6 +51,7 @@ def log_shapes(N: int, nq: int, nv: int, k: int) -> dict[str, tuple[int, ...]]:
     """The shapes of the arrays of sf_run's log (:data:`LOG_KEYS`)."""
     n = nv - 6
     shapes = array_shapes(N, nq, nv, n, k) | {"tick_sigma": (N, k), "tick_ext": (N, k)}
+    shapes |= {"plan_tau": (N, n), "plan_v": (N, n)}
     return {key: shapes["ref_at_limit" if key == "tick_limit" else key] for key in LOG_KEYS}
 
 
@@ -359,7 +361,7 @@ class CompiledModel:
         st = self._lib.sf_row(self._h, t, *[_pd(a) for a in args], C.byref(log), C.byref(res))
         if st != OK:
             raise kinematics_error(st, res.value)
-        return {key: a[0] for key, a in arrays.items()}
+        return {key: a[0] for key, a in arrays.items() if key not in PLAN_KEYS}
 
     def reference(self, t: float, owner: str | None = None) -> tuple[np.ndarray, ...]:
         """The plan at t: the torso's displacement (owner None) or a foot's own motion;

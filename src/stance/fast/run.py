@@ -8,10 +8,11 @@ paper's law (eq. 12), the inverse-dynamics law (with the plan's load shares and 
 feedforward) and the QP law (its settings as :class:`~stance.fast.setup.QPSetup`,
 :func:`make_qp_setup`; its joint reference its own plan), any plan made of eq. (5)
 profiles (time-shifted, per axis) for the torso and for each foot, any contact schedule,
-legs of six joints.
-Not compiled: a walk's world references (``Plan.references``, the QP law's CoM and world
-swing-foot tasks among them), MuJoCo, servo actuation, a law whose controller respects
-joint limits, a load share other than the plan's.
+legs of six joints; under the QP law, a walk's world references (``Plan.references``: the
+controller's foot references, the QP's CoM and world swing-foot tasks), sampled where the
+law runs (:mod:`stance.fast.walk`), and its plan's servo feedforward.
+Not compiled: world references under another law, MuJoCo, servo actuation, a law whose
+controller respects joint limits, a load share other than the plan's.
 """
 
 from __future__ import annotations
@@ -22,6 +23,8 @@ from stance import dynamics as dyn
 from stance.fast import _abi
 from stance.fast._abi import KINDS, LAWS, OBJECTIVES, UnsupportedError, _se3_rows
 from stance.fast.setup import QPSetup, RunSetup
+from stance.fast.walk import reference_tables
+from stance.run.setup import plan_feedforward
 from stance.zmp import sole_corners_world
 
 SUPPORTED = {"engine": "stance", "actuation": "torque"}
@@ -38,8 +41,8 @@ def unsupported(setup) -> str | None:
             return f"{name} {value!r} is not compiled; valid: {valid!r} (use the Python path)"
     if any(s.push_impulse):
         return "a push on the torso ([push]) is not compiled"
-    if setup.plan.references is not None:
-        return "a plan with world references (a walk's) is not compiled"
+    if setup.plan.references is not None and s.law != "qp":
+        return f"a plan with world references (a walk's) under law {s.law!r} is not compiled"
     trajectories = [setup.plan.torso, *setup.plan.feet.values()]
     for p in (p for tr in trajectories for p in tr.profiles):
         if p.kind not in KINDS:
@@ -117,10 +120,13 @@ def make_run_setup(setup, law, reference) -> RunSetup:
     feet = tuple(setup.feet)
     if getattr(ctrl, "limit_dt", None) is not None:
         raise UnsupportedError("compiled step: the law's controller has joint limits")
-    if getattr(ctrl, "references", None) is not None:
-        raise UnsupportedError("compiled step: the law's controller follows world references")
-    if reference.trajectory != ctrl.trajectory or reference.foot_trajectories != (
-        ctrl.foot_trajectories
+    refs = setup.plan.references
+    if getattr(ctrl, "references", None) is not refs or (refs is not None and law.name != "qp"):
+        raise UnsupportedError("compiled step: the law's controller follows other references")
+    if (
+        reference.trajectory != ctrl.trajectory
+        or reference.foot_trajectories != ctrl.foot_trajectories
+        or getattr(reference, "references", None) is not refs
     ):
         raise UnsupportedError("compiled step: the joint reference follows another plan")
     geoms = [setup.geoms[f] for f in feet]
@@ -130,6 +136,10 @@ def make_run_setup(setup, law, reference) -> RunSetup:
     corners0 = sole_corners_world(robot, q0)
     placed = dyn.ContactSet.from_state(robot, q0, feet, floor_z=s.floor_z)
     bg, gains = setup.baumgarte, setup.gains
+    walk: dict = {}
+    if refs is not None:
+        walk = reference_tables(setup, initial, steps, phase_of)
+        walk["plan_presolve"] = int(plan_feedforward(setup)[0] is not None)
     return RunSetup(
         feet=feet,
         target=np.array([_se3_rows(T) for T in placed.targets]),
@@ -167,14 +177,14 @@ def make_run_setup(setup, law, reference) -> RunSetup:
         limit_dt=0.0 if limit_dt is None else float(limit_dt),
         other_q0=np.asarray(ctrl.other_q0, dtype=float),
         joint_limits=int(s.joint_limits),
+        **walk,
     )
 
 
 def make_qp_setup(setup, law) -> QPSetup:
-    """The QPSetup of a setup's QP law (:class:`stance.control.qp.QPLaw`); refuses one that
-    follows a plan's world references."""
-    if getattr(law, "references", None) is not None:
-        raise UnsupportedError("compiled step: a QP law with world references (a walk's)")
+    """The QPSetup of a setup's QP law (:class:`stance.control.qp.QPLaw`)."""
+    if getattr(law, "references", None) is not setup.plan.references:
+        raise UnsupportedError("compiled step: the QP law follows another plan's references")
     st, w, robot = law.settings, law.settings.weights, setup.robot
     if st.objective not in OBJECTIVES:
         raise UnsupportedError(f"compiled step: QP objective {st.objective!r}")
@@ -192,6 +202,7 @@ def make_qp_setup(setup, law) -> QPSetup:
         w_torso_height=w.torso_height,
         w_torso_orientation=w.torso_orientation,
         w_swing_foot=w.swing_foot,
+        w_com=w.com,
         w_arms=w.arms,
         w_posture=w.posture,
         w_internal_forces=w.internal_forces,

@@ -4,7 +4,7 @@ field for field the ``SfConfig`` of ``cpp/api.h`` (made from a Setup by
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -24,13 +24,19 @@ INT_ARRAYS = (
     "hip_joint",
     "ankle_joint",
     "sole_joint",
+    "ref_row",
 )
 COUNTS = {  # SfConfig's counts: the length of an array
     "n_other": "other_joints",
     "n_profiles": "profile_owner",
     "n_phases": "phase_active",
     "n_switches": "switch_step",
+    "n_ref_rows": "ref_com",
 }
+
+
+def _none(*shape: int) -> np.ndarray:
+    return np.zeros(shape)
 
 
 @dataclass(frozen=True, eq=False)
@@ -86,6 +92,12 @@ class RunSetup:
     limit_dt: float  # [s] the joint reference's limit step, 0: none
     other_q0: np.ndarray  # (n_other,) the arms' PD targets: their start angles [rad]
     joint_limits: int = 0  # 1: the dynamics hold joints at lower/upper (stance.joint_limits)
+    # a walk's world references sampled at the steps where a law runs (stance.fast.walk):
+    ref_row: np.ndarray = field(default_factory=lambda: _none(0))  # (n_steps + 1,) int, -1
+    ref_rel: np.ndarray = field(default_factory=lambda: _none(0, 2, 18))  # (R, k, 18)
+    ref_world: np.ndarray = field(default_factory=lambda: _none(0, 2, 12))  # (R, k, 12)
+    ref_com: np.ndarray = field(default_factory=lambda: _none(0, 9))  # (R, 9)
+    plan_presolve: int = 0  # 1: the QP's plan solves its first tick twice (the feedforward's)
 
     @property
     def initial_active(self) -> np.ndarray:
@@ -123,6 +135,7 @@ class QPSetup:
     w_torso_height: float
     w_torso_orientation: float
     w_swing_foot: float
+    w_com: float  # the CoM task, with a plan's world references
     w_arms: float
     w_posture: float
     w_internal_forces: float  # [1/N^2]

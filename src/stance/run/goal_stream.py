@@ -127,6 +127,27 @@ class GoalStream:
         return goal, speed
 
 
+def goal_play(setup) -> tuple[BusTiming, float, np.ndarray]:
+    """How a plan with the servos' feedforward is played: (the bus timing, the feedforward's
+    smoothing [s], the goals' rate bound (n,) [rad/s]); see :func:`servo_goals`."""
+    s, desc = setup.scenario, setup.robot.description
+    asked = None if s.goal_rate == "player" else float(s.goal_rate)
+    timing = bus_timing(desc, asked)
+    smooth = max(2.0 / timing.rate, s.servo_feedforward_smoothing)
+    limit = LOADED_SHARE * servo.loaded_speed(desc)  # what robot play checks, with a rounding
+    return timing, smooth, limit
+
+
+def goals_info(desc, timing: BusTiming, smooth: float, goals: np.ndarray, dt: float) -> dict:
+    """What the summary says of the goals (K, n) at ticks ``dt`` [s] apart (before the
+    ``played`` flag)."""
+    rates = np.abs(np.diff(goals, axis=0)) / dt
+    return timing.to_dict() | {
+        "feedforward_smoothing_s": smooth,
+        "goal_speed_loaded_ratio_max": float(np.max(rates / servo.loaded_speed(desc), initial=0)),
+    }
+
+
 def servo_goals(setup, ref, n_steps: int, every: int):
     """(the servos' goal stream or None, the reference to use, what the summary says or
     None) for a run of ``n_steps`` steps with a controller tick every ``every``.
@@ -149,18 +170,11 @@ def servo_goals(setup, ref, n_steps: int, every: int):
         return None, ref, ({"rate_hz": 0, "source": why} if servos else None)
     if not servos and not (isinstance(ref, PlannedReference) and ref.servo is not None):
         return None, ref, None
-    asked = None if s.goal_rate == "player" else float(s.goal_rate)
-    timing = bus_timing(desc, asked)
-    smooth = max(2.0 / timing.rate, s.servo_feedforward_smoothing)
-    limit = LOADED_SHARE * servo.loaded_speed(desc)  # what robot play checks, with a rounding
+    timing, smooth, limit = goal_play(setup)
     replayed = ReplayedReference(
         ref, setup.plan.schedule, n_steps, every, s.dt, smooth=smooth, speed=limit
     )
-    rates = np.abs(np.diff(replayed.goals_at, axis=0)) / replayed.control_dt
-    info = timing.to_dict() | {
-        "feedforward_smoothing_s": smooth,
-        "goal_speed_loaded_ratio_max": float(np.max(rates / servo.loaded_speed(desc), initial=0)),
-    }
+    info = goals_info(desc, timing, smooth, replayed.goals_at, replayed.control_dt)
     if not servos:
         return None, replayed, info | {"played": False}
     t, goals = replayed.file(s.duration)

@@ -207,12 +207,10 @@ class ReplayedReference:
                 self.ticks.append(ref.advance(t, tuple(feet)))
         self.i = 0
         self.control_dt = every * dt
-        width = int(round(smooth / self.control_dt))
         if isinstance(ref, PlannedReference) and ref.servo is not None:  # the feedforward's
-            if width > 1:
-                self.goals_at = smoothed_goals(ref.robot, self.joints_at, self.goals_at, width)
-            if speed is not None:
-                self.goals_at = rate_limited(self.goals_at, speed, self.control_dt)
+            self.goals_at = played_goals(
+                ref.robot, self.joints_at, self.goals_at, self.control_dt, smooth, speed
+            )
 
     def file(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """(t (K,) [s], goals (K, n) [rad]) at the controller ticks up to ``duration``: the
@@ -237,6 +235,20 @@ class ReplayedReference:
         tick = self.ticks[self.i]
         self.i += 1
         return tick
+
+
+def played_goals(
+    robot, joints: np.ndarray, goals: np.ndarray, dt: float, smooth: float, speed
+) -> np.ndarray:
+    """The goals (K, n) of a plan with the servos' feedforward at ticks ``dt`` [s] apart, as
+    they are played: the feedforward smoothed over ``smooth`` [s] (:func:`smoothed_goals`),
+    then held to ``speed`` (n,) [rad/s] (:func:`rate_limited`; None: not)."""
+    width = int(round(smooth / dt))
+    if width > 1:
+        goals = smoothed_goals(robot, joints, goals, width)
+    if speed is not None:
+        goals = rate_limited(goals, speed, dt)
+    return goals
 
 
 def smoothed_goals(robot, joints: np.ndarray, goals: np.ndarray, width: int) -> np.ndarray:

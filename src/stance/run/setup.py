@@ -297,15 +297,25 @@ def make_reference(setup: Setup, sigma0: np.ndarray, contacts: dyn.ContactSet):
     args = (setup.robot, None, setup.q0, s.control_dt, setup.feet, setup.geoms, sigma0)
     if s.law == "qp":
         law = make_law(setup)
-        desc = setup.robot.description
-        # the file is for servos: in torque actuation too, for a walk (the compiled loop, which
-        # runs the other QP scenarios in torque actuation, writes the plan without it)
-        servos = s.actuation == "servo" or setup.plan.kind == "walk"
-        ff = servos and s.servo_feedforward and getattr(desc, "servo_bus", None) is not None
-        params = servo.params_of(desc) if ff else None
-        emf = None
-        if params is not None and s.actuation != "servo":  # the model has no back-EMF
-            emf = servo.emf_damping(params, setup.joint_damping)
+        params, emf = plan_feedforward(setup)
         return PlannedReference(*args[:1], law, *args[2:], contacts, s.floor_z, params, emf)
     kin = make_controller(setup, "realized", limit_dt=s.control_dt)
     return JointReference(args[0], kin, *args[2:])
+
+
+def plan_feedforward(setup: Setup) -> tuple[Any, np.ndarray | None]:
+    """(the servos' parameters, the back-EMF the law's model lacks (n,) or None) of the QP
+    plan's feedforward (:class:`stance.run.reference.PlannedReference`), (None, None) where
+    the plan has none: servo actuation, or in torque actuation a walk (its file is for
+    servos; the other QP scenarios' plan is written without it), on a robot file with a
+    servo bus, unless ``[control] servo_feedforward = false``."""
+    s, desc = setup.scenario, setup.robot.description
+    servos = s.actuation == "servo" or setup.plan.kind == "walk"
+    ff = servos and s.servo_feedforward and getattr(desc, "servo_bus", None) is not None
+    if not ff:
+        return None, None
+    params = servo.params_of(desc)
+    emf = None
+    if s.actuation != "servo":  # the model has no back-EMF
+        emf = servo.emf_damping(params, setup.joint_damping)
+    return params, emf

@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 6
+#define SF_ABI_VERSION 7
 
 extern "C" {
 
@@ -77,6 +77,18 @@ struct SfConfig
                               // over one such step (<= 0: no limits), see _respect_limits
   const double * other_q0;    // (n_other,) the arms' PD targets: their start angles [rad]
   int joint_limits;           // 1: the dynamics hold joints at lower/upper (stance.joint_limits)
+  // A walk's world references (stance.walk.references.WalkReferences), sampled at each step
+  // where the law or the joint reference runs (t = s dt); they replace the profiles above.
+  int n_ref_rows;             // 0: none (the plan is made of profiles)
+  const int * ref_row;        // (n_steps + 1,) the row of step s, -1 where nothing runs
+  const double * ref_rel;     // (n_ref_rows, k, 18) each foot relative to the torso: its
+                              // pose, rate, acceleration (WalkReferences.relative)
+  const double * ref_world;   // (n_ref_rows, k, 12) each foot's contact frame in the world:
+                              // p, p_dot, p_ddot, yaw, its rate and acceleration (world_foot;
+                              // NaN where the foot is on the floor)
+  const double * ref_com;     // (n_ref_rows, 9) the CoM: c, c_dot, c_ddot (WalkReferences.com)
+  int plan_presolve;          // 1: the QP's plan solves its first tick twice, as
+                              // PlannedReference does for the servos' feedforward
 };
 
 // The QP law (stance.control.qp.QPLaw: QPSettings and QPWeights), for a run whose SfConfig
@@ -88,6 +100,7 @@ struct SfQPConfig
   double w_torso_height;          // its z
   double w_torso_orientation;
   double w_swing_foot;
+  double w_com;                   // the CoM's horizontal task (a plan with world references)
   double w_arms;
   double w_posture;
   double w_internal_forces;       // [1/N^2]
@@ -126,6 +139,9 @@ struct SfLog // the rows of the RunLog the loop makes (the Recorder's post-pass 
   double *limit_active;          // (N, n) 1 where the dynamics hold the joint at a limit
   double *law_status, *law_active; // (N,) the QP law's last tick: 1 fell back; bounds on
                                    // their limit (-1 after a fallback); 0 for other laws
+  double *plan_tau, *plan_v; // (N, n) the QP plan's joint torques and the plan's joint rates
+                             // before tick i - 1, at row i (row 0: plan_presolve's tick, v 0);
+                             // what the servos' feedforward is made of (NaN: none)
 };
 
 struct SfResult

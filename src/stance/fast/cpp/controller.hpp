@@ -52,6 +52,7 @@ namespace sf
     Trajectory torso;               // Delta(t)
     std::vector<Trajectory> foot;   // Delta_f(t) per foot
     std::vector<int> moves;         // 1 where the foot has its own trajectory
+    WorldRefs world;                // a walk's references: they replace the profiles
     std::vector<LegKin> kin;
     mutable std::vector<Vec6> warm[2]; // per foot: the law's and the joint reference's
     Vec q_l, v_l, zero_l;
@@ -95,6 +96,7 @@ namespace sf
         const int owner = c.profile_owner[p];
         (owner == 0 ? torso : foot.at(owner - 1)).profiles.push_back(pr);
       }
+      world.load(c);
       warm[0].assign(k, Vec6::Ones());
       warm[1].assign(k, Vec6::Ones());
       q_l = Vec::Zero(legs.model.nq);
@@ -136,9 +138,15 @@ namespace sf
     }
 
     // OperationalSpaceController.foot_reference: desired pose, velocity, acceleration of
-    // foot i relative to the torso, x0 - Delta (+ Delta_f for a foot with its own).
+    // foot i relative to the torso, x0 - Delta (+ Delta_f for a foot with its own), or a
+    // walk's (WalkReferences.relative).
     void foot_reference(int i, double t, Vec6 & x_d, Vec6 & xd_d, Vec6 & xdd_d) const
     {
+      if (world.on())
+      {
+        world.relative(i, t, x_d, xd_d, xdd_d);
+        return;
+      }
       const Reference & r = torso.at(t);
       if (!moves[i])
       {

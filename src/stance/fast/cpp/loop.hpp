@@ -69,6 +69,7 @@ namespace sf
     Command plan_cmd;
     Vec tau_ref;
     int law_status, law_active; // the last tick's (the log's law_status, law_active)
+    int plan_presolve;          // 1: the plan's first tick is solved twice (SfConfig)
 
     Sim(const SfModelSpec & spec, const SfConfig & c)
     : model(build_model(spec))
@@ -84,7 +85,7 @@ namespace sf
     , switch_phase(c.switch_phase, c.switch_phase + c.n_switches)
     , impulse(Vec::Zero(6 * c.nfeet)), impulse_row(-1)
     , wq(nq), wv(nv), wt(nv), wqn(nq), wvn(nv)
-    , law_status(0), law_active(0)
+    , law_status(0), law_active(0), plan_presolve(c.plan_presolve)
     {
       for (int i = 0; i < k; ++i)
       {
@@ -237,6 +238,9 @@ namespace sf
       }
       ref_ctrl->command(t, qk, vk, 0, plan_cmd, false, active.data());
       qp_ref->tick(t, qk, vk, plan_cmd, *ref_ctrl, *ref_dyn, active, load(), tau_ref);
+      const int i = s / every + 1; // the goals' row this tick's torque makes
+      Eigen::Map<Vec>(L.plan_tau + i * n, n) = tau_ref.tail(n);
+      Eigen::Map<Vec>(L.plan_v + i * n, n) = vk.tail(n);
       const Data & d = ref_dyn->data; // at qk
       for (int i = 0; i < k; ++i)
       {
@@ -375,6 +379,15 @@ namespace sf
       std::vector<double> ref_sigma(k);
       for (int i = 0; i < k; ++i)
         ref_sigma[i] = cmd.feet[i].sigma_min;
+      std::fill(L.plan_tau, L.plan_tau + (n_steps + 1) * n, kNaN);
+      std::fill(L.plan_v, L.plan_v + (n_steps + 1) * n, kNaN);
+      if (law.kind == QP && plan_presolve) // PlannedReference's first law call (at rest)
+      {
+        ref_ctrl->command(0.0, qk, vk, 0, plan_cmd, false, active.data());
+        qp_ref->tick(0.0, qk, vk, plan_cmd, *ref_ctrl, *ref_dyn, active, load(), tau_ref);
+        Eigen::Map<Vec>(L.plan_tau, n) = tau_ref.tail(n);
+        Eigen::Map<Vec>(L.plan_v, n).setZero();
+      }
       res.status = OK;
       res.rows = 0;
       std::size_t next = 0;

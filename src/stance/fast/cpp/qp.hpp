@@ -13,9 +13,11 @@
 // wrench cone (the pyramid mu / sqrt 2, the CoP margin, the minimum normal force), the
 // torque limits, the legs' reach rows; box: the joints' viability and speed bounds
 // (stance.control.bounds). A failed solve falls back to the equalities' solution.
-// Not here: a plan's world references (a walk's CoM and swing feet), refused upstream.
+// With a plan's world references (a walk's, sampled in Python: WorldRefs), a swinging foot
+// tracks its contact frame in the world and the CoM its planned horizontal path.
 #pragma once
 
+#include <pinocchio/algorithm/center-of-mass.hpp>
 #include <proxsuite/proxqp/dense/dense.hpp>
 
 #include <Eigen/QR>
@@ -50,7 +52,7 @@ namespace sf
   struct QPConfig // SfQPConfig, copied
   {
     int objective;
-    double w_horizontal, w_height, w_orientation, w_swing, w_arms, w_posture, w_internal;
+    double w_horizontal, w_height, w_orientation, w_swing, w_com, w_arms, w_posture, w_internal;
     double period, friction, weight, damping_step, min_normal_force, cop_margin;
     double limit_dec, reach_margin, reach_dec, posture_kp, posture_kd, eps;
     int max_iter;
@@ -63,7 +65,8 @@ namespace sf
     QPConfig(const SfQPConfig & c, int k, int n)
     : objective(c.objective)
     , w_horizontal(c.w_torso_horizontal), w_height(c.w_torso_height)
-    , w_orientation(c.w_torso_orientation), w_swing(c.w_swing_foot), w_arms(c.w_arms)
+    , w_orientation(c.w_torso_orientation), w_swing(c.w_swing_foot), w_com(c.w_com)
+    , w_arms(c.w_arms)
     , w_posture(c.w_posture), w_internal(c.w_internal_forces)
     , period(c.period), friction(c.friction), weight(c.weight), damping_step(c.damping_step)
     , min_normal_force(c.min_normal_force), cop_margin(c.cop_margin)
@@ -100,8 +103,10 @@ namespace sf
     std::vector<pin::JointIndex> sole_joint; // per foot
     // the last tick: QP min 1/2 x'Hq x + g'x, A x = b, l <= C x <= u, lb <= x <= ub
     Mat H, Hq, A, C, G, N, P, AJ, Jj, K;
-    Mat6x J6h, J6a;
-    Vec h, g, b, l, u, lb, ub, f0, x, F, rhs, alpha, cx, post, kkt;
+    Mat6x J6h, J6a, Jw;
+    std::vector<int> all_cols; // 0 .. nv - 1: a task on every acceleration
+    std::unique_ptr<Data> com_data; // the CoM task's own pass (the law's data stays as is)
+    Vec h, g, b, l, u, lb, ub, f0, x, F, rhs, alpha, cx, post, kkt, a0;
     int nz, status, active, iterations, solver_status;
     std::unique_ptr<Solver> qp;
     int shape[3];
@@ -112,7 +117,9 @@ namespace sf
     , sole_joint(sole_joint_)
     , nz(0), status(0), active(0), iterations(0), solver_status(-1), shape{-1, -1, -1}
     {
-      J6h = J6a = Mat6x::Zero(6, nv);
+      J6h = J6a = Jw = Mat6x::Zero(6, nv);
+      for (int j = 0; j < nv; ++j)
+        all_cols.push_back(j);
     }
 
     // A new run: the solver is made anew at the next tick (a new QPLaw in Python).
@@ -183,10 +190,57 @@ namespace sf
       }
     }
 
+    // QPLaw._world_foot: swinging foot i's contact frame (linear, angular, world axes)
+    // toward the plan's pose at t, the sole flat: the rows into Jw, the target returned.
+    Vec6 world_foot(int i, double t, const Controller & ctrl, const Dynamics & dyn)
+    {
+      const Model & model = dyn.model;
+      // at (q, v), a = 0, joint Jacobians; getFrameJacobian writes the frame's placement
+      // there again (the same value), as the Python's does
+      Data & data = const_cast<Data &>(dyn.data);
+      const pin::FrameIndex fid = dyn.frame[i];
+      const double * r = ctrl.world.world_foot(i, t);
+      const Vec3 p_d(r[0], r[1], r[2]), pd_d(r[3], r[4], r[5]), pdd_d(r[6], r[7], r[8]);
+      Jw.setZero();
+      pin::getFrameJacobian(model, data, fid, LWA, Jw);
+      const pin::SE3 & M = data.oMf[fid];
+      const pin::Motion vel = pin::getFrameVelocity(model, data, fid, LWA);
+      const pin::Motion acc = pin::getFrameClassicalAcceleration(model, data, fid, LWA);
+      const Vec3 e_rot = pin::log3(Mat3(M.rotation() * rot_z(r[9]).transpose()));
+      const Vec3 w_d(0.0, 0.0, r[10]), wd_d(0.0, 0.0, r[11]);
+      Vec6 target;
+      target.head<3>() = pdd_d + ctrl.kd * (pd_d - vel.linear()) +
+                         ctrl.kp * (p_d - M.translation()) - acc.linear();
+      target.tail<3>() = wd_d + ctrl.kd * (w_d - vel.angular()) - ctrl.kp * e_rot - acc.angular();
+      return target;
+    }
+
+    // QPLaw._com: the CoM's horizontal rows (2, nv) into Jw's top and the acceleration
+    // they must give (eq. 11 on the plan's CoM), from a pass of its own at (q, v).
+    Vec2 com_task(double t, const Vec & q, const Vec & v, const Controller & ctrl,
+                  const Dynamics & dyn)
+    {
+      if (!com_data)
+        com_data.reset(new Data(dyn.model));
+      Data & d = *com_data;
+      const double * r = ctrl.world.com_at(t);
+      const auto & Jc = pin::jacobianCenterOfMass(dyn.model, d, q, true);
+      Jw.setZero();
+      Jw.topRows<2>() = Jc.topRows<2>();
+      a0.setZero(dyn.nv);
+      pin::centerOfMass(dyn.model, d, q, v, a0, true);
+      const Vec3 c = d.com[0], cd = d.vcom[0], drift = d.acom[0];
+      Vec2 target;
+      for (int j = 0; j < 2; ++j)
+        target[j] = r[6 + j] + ctrl.kd * (r[3 + j] - cd[j]) + ctrl.kp * (r[j] - c[j]) - drift[j];
+      return target;
+    }
+
     // QPLaw._tasks: the reference foot's pose relative to the torso (the torso's motion),
-    // a swinging foot's, the arms' PD, the legs' posture.
-    void tasks(const Vec & q, const Vec & v, const Command & cmd, const Controller & ctrl,
-               const std::vector<int> & on)
+    // a swinging foot's (relative, or with world references in the world), the CoM (world
+    // references), the arms' PD, the legs' posture.
+    void tasks(double t, const Vec & q, const Vec & v, const Command & cmd,
+               const Controller & ctrl, const Dynamics & dyn, const std::vector<int> & on)
     {
       int ref = -1;
       for (const int f : ctrl.order)
@@ -199,12 +253,24 @@ namespace sf
                        cfg.w_orientation, cfg.w_orientation, cfg.w_orientation)
                         .finished();
       const Vec6 ws = Vec6::Constant(cfg.w_swing);
+      const bool world = ctrl.world.on();
       for (const int f : ctrl.order)
       {
         if (f != ref && on[f])
           continue;
+        if (f != ref && world)
+        {
+          const Vec6 target = world_foot(f, t, ctrl, dyn);
+          task(all_cols.data(), dyn.nv, Jw, target, ws);
+          continue;
+        }
         const Vec6 target = Eigen::Map<const Vec6>(cmd.feet[f].u_x) - ctrl.kin[f].drift;
         task(ctrl.leg_v.data() + 6 * f, 6, ctrl.kin[f].Ja, target, f == ref ? wt : ws);
+      }
+      if (world && cfg.w_com > 0)
+      {
+        const Vec2 target = com_task(t, q, v, ctrl, dyn);
+        task(all_cols.data(), dyn.nv, Jw.topRows<2>(), target, Vec2::Constant(cfg.w_com));
       }
       for (const int j : ctrl.other) // the arms: identity rows
       {
@@ -296,7 +362,7 @@ namespace sf
           g[6 + j] -= cmd.u[j];
         }
       else
-        tasks(q, v, cmd, ctrl, on);
+        tasks(t, q, v, cmd, ctrl, dyn, on);
       for (int j = nv; j < nx; ++j)
         Hq(j, j) += cfg.w_internal;
       for (int j = 0; j < nv; ++j)

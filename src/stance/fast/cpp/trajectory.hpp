@@ -1,9 +1,13 @@
 // Eq. (5) and what a plan is made of: stance.trajectory (Profile, TorsoTrajectory: a sum of
-// time-shifted profiles, each on one axis) and stance.run.plan.Plan.load_share.
+// time-shifted profiles, each on one axis), stance.run.plan.Plan.load_share, and a walk's
+// world references as the Python sampled them at the loop's steps (WorldRefs).
 #pragma once
 
 #include <cmath>
+#include <stdexcept>
 #include <vector>
+
+#include "api.h"
 
 #include "model.hpp"
 
@@ -91,6 +95,73 @@ namespace sf
           return a[i] + (a[i + 1] - a[i]) * (x - std::sin(2 * M_PI * x) / (2 * M_PI));
         }
       return a[n - 1];
+    }
+  };
+  // A walk's references (stance.walk.references.WalkReferences), sampled in Python at every
+  // step where the law or the joint reference runs (SfConfig.ref_*): row r of step s holds
+  // exactly the values the Python loop's law gets at t = s dt.
+  struct WorldRefs
+  {
+    int k = 0;
+    double dt = 0.0;
+    std::vector<int> row;            // per step, -1: not sampled
+    std::vector<double> rel, world, com; // (rows, k, 18), (rows, k, 12), (rows, 9)
+
+    bool on() const { return !row.empty(); }
+
+    void load(const SfConfig & c)
+    {
+      if (c.n_ref_rows <= 0)
+        return;
+      const int R = c.n_ref_rows;
+      k = c.nfeet;
+      dt = c.dt;
+      row.assign(c.ref_row, c.ref_row + c.n_steps + 1);
+      for (const int r : row)
+        if (r >= R)
+          throw std::invalid_argument("ref_row");
+      rel.assign(c.ref_rel, c.ref_rel + R * k * 18);
+      world.assign(c.ref_world, c.ref_world + R * k * 12);
+      com.assign(c.ref_com, c.ref_com + R * 9);
+    }
+
+    // The row of t = s dt; -1 where none was sampled (the caller then gets NaN).
+    int at(double t) const
+    {
+      const long s = std::lround(t / dt);
+      return s >= 0 && s < (long)row.size() ? row[s] : -1;
+    }
+
+    // Foot i's pose relative to the torso, its rate and acceleration at t.
+    void relative(int i, double t, Vec6 & x, Vec6 & xd, Vec6 & xdd) const
+    {
+      const int r = at(t);
+      if (r < 0)
+      {
+        x.setConstant(kNaN);
+        xd = xdd = x;
+        return;
+      }
+      const double * p = rel.data() + (r * k + i) * 18;
+      x = Eigen::Map<const Vec6>(p);
+      xd = Eigen::Map<const Vec6>(p + 6);
+      xdd = Eigen::Map<const Vec6>(p + 12);
+    }
+
+    // Foot i's contact frame in the world at t: p, p_dot, p_ddot, yaw, yaw rate, yaw acc.
+    const double * world_foot(int i, double t) const
+    {
+      static const std::vector<double> none(12, std::numeric_limits<double>::quiet_NaN());
+      const int r = at(t);
+      return r < 0 ? none.data() : world.data() + (r * k + i) * 12;
+    }
+
+    // The CoM at t: c, c_dot, c_ddot.
+    const double * com_at(double t) const
+    {
+      static const std::vector<double> none(9, std::numeric_limits<double>::quiet_NaN());
+      const int r = at(t);
+      return r < 0 ? none.data() : com.data() + r * 9;
     }
   };
 } // namespace sf
