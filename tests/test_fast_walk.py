@@ -8,9 +8,10 @@ Tick by tick (test_fast_qp's comparison): the compiled QP law and the Python's a
 consecutive states of a Python walk through its first lift-off and swing, and around its
 first touch-down, to test_fast_qp's 1e-9 of their scale (measured: 3.4e-12 on the
 accelerations, 2.4e-13 on the torques; bounds bind at 4 of the ticks). Run by run: a walk
-of 4 steps (4.48 s) in both loops, every logged array, the events and the summary to
-1e-10, as the other compiled runs (measured: 1.0e-11 on the wrenches [N], 1.9e-12 on the
-torques, 2.8e-14 on the servo goals [rad]).
+of 4 steps (4.48 s) in both loops, and one of 2 steps with the controller at 500 Hz and
+the schedule's switches between its ticks, every logged array, the events and the summary
+to 1e-10, as the other compiled runs (measured: 1.0e-11 on the wrenches [N], 1.9e-12 on
+the torques, 2.8e-14 on the servo goals [rad]; 500 Hz: 6.3e-12 on the wrenches).
 """
 
 from __future__ import annotations
@@ -33,10 +34,19 @@ TOL = 1e-10  # every logged array, run against run (measured: see the module doc
 STEPS = 4
 
 
-def walk(**over):
-    """The shipped walk, shortened to STEPS footsteps (and its duration: 4.48 s)."""
-    s = load_scenario("walk").with_overrides(walk_steps=STEPS, **over)
+def walk(steps: int = STEPS, **over):
+    """The shipped walk, shortened to ``steps`` footsteps (and its duration: 4.48 s for 4)."""
+    s = load_scenario("walk").with_overrides(walk_steps=steps, **over)
     return s.with_overrides(duration=walk_duration(gait_of(s)))
+
+
+CASES = {
+    "walk-4": walk,
+    # the controller at 500 Hz, the schedule's switches between its ticks (at odd steps):
+    # the law at each switch too, the plan on the control grid
+    "walk-2-500hz": lambda: walk(2, control_dt=0.002, walk_start_time=1.201),
+}
+_RUNS: dict = {}
 
 
 @pytest.fixture(autouse=True)
@@ -44,12 +54,19 @@ def _lib(compiled_library):
     """Skip without the library, fail in CI (conftest.compiled_library)."""
 
 
-@pytest.fixture(scope="module")
-def runs(robot):
-    if not fast.available():
+def _runs(name: str, robot):
+    """(the Python run, the compiled run) of CASES[name], made once."""
+    if name not in _RUNS:
+        s = CASES[name]()
+        _RUNS[name] = sim.simulate(s, robot, step="python"), sim.simulate(s, robot)
+    return _RUNS[name]
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def runs(request, robot):
+    if not fast.available():  # the autouse fixture skips (or fails in CI) each test
         return None, None
-    s = walk()
-    return sim.simulate(s, robot, step="python"), sim.simulate(s, robot)
+    return _runs(request.param, robot)
 
 
 def test_a_walk_under_the_qp_law_is_compiled(robot):
@@ -81,11 +98,10 @@ def test_the_tables_hold_every_step_where_the_law_runs(robot):
     assert air.any() and not air.all(axis=1).any()  # one foot at a time in the air
 
 
-def test_the_law_tick_by_tick(robot, runs):
+def test_the_law_tick_by_tick(robot):
     """300 consecutive ticks through the first lift-off and the swing, and the ticks around
     the first touch-down: the CoM and world swing-foot tasks in the QP."""
-    ref, _ = runs
-    log = ref.log
+    log = _runs("walk-4", robot)[0].log
     s = walk()
     setup, law, engine = _pair(robot, s)
     assert engine.model().setup.ref_row.max() > 0
@@ -112,11 +128,11 @@ def test_every_array_equals_the_python_loop(runs):
         np.testing.assert_allclose(b0, a0, rtol=0, atol=TOL, err_msg=key)
 
 
-def test_the_walk_is_not_trivial(runs):
+def test_the_walks_are_not_trivial(runs):
     _, out = runs
     log = out.log
-    assert len(out.summary["plan"]["steps"]) == STEPS
-    assert np.ptp(log["com"][:, 0]) > 0.1  # it walked forward
+    assert len(out.summary["plan"]["steps"]) in (2, STEPS)
+    assert np.ptp(log["com"][:, 0]) > 0.02  # it walked forward (2 steps: 27 mm)
     assert (log["contact_active"] == 0).any(axis=0).all()  # each foot in the air
     assert np.abs(log["servo_goal"] - log["joint_ref"]).max() > 1e-3  # the feedforward
     assert "servo_goals" in out.summary
@@ -148,7 +164,9 @@ def _close(got, want, key) -> None:
         assert len(got) == len(want), key
         for i, (x, y) in enumerate(zip(got, want, strict=True)):
             _close(x, y, f"{key}[{i}]")
-    elif isinstance(want, float):
-        assert got == pytest.approx(want, rel=0, abs=TOL, nan_ok=True), key
+    elif isinstance(want, float):  # to TOL of their scale: foot_friction_ratio_max divides
+        # a foot's tangential force by its normal one, which near a lift-off is small (13.9 at
+        # 500 Hz: 1.7e-10 apart, 1.2e-11 of it)
+        assert got == pytest.approx(want, rel=TOL, abs=TOL, nan_ok=True), key
     else:
         assert got == want, key
