@@ -13,6 +13,8 @@ floor wrench has no horizontal moment: with the total force ``f`` and moment
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -139,9 +141,14 @@ def zmp_from_momentum_rates(
 
 def convex_hull(points: np.ndarray) -> np.ndarray:
     """Convex hull of 2-D points (monotone chain), counter-clockwise, no repeats.  (m, 2)"""
-    pts = sorted({(float(x), float(y)) for x, y in np.asarray(points)[:, :2]})
+    return np.array(_hull([(x, y) for x, y in np.asarray(points, dtype=float)[:, :2].tolist()]))
+
+
+def _hull(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """:func:`convex_hull` of points as Python floats, as a list."""
+    pts = sorted(set(points))
     if len(pts) <= 2:
-        return np.array(pts)
+        return pts
 
     def cross(o, a, b):
         return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
@@ -156,7 +163,7 @@ def convex_hull(points: np.ndarray) -> np.ndarray:
         while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
             upper.pop()
         upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
+    return lower[:-1] + upper[:-1]
 
 
 def sole_corners_world(robot: RobotModel, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -220,6 +227,53 @@ def signed_margin(
     return -float(np.linalg.norm(nearest - p, axis=1).min())
 
 
+def _margin(p: list[float], polygon: list[tuple[float, float]]) -> float:
+    """:func:`signed_margin` of a point to a polygon of three or more vertices, as Python
+    floats: the same operations on each edge (a Python loop is 5 x numpy's on 8 points)."""
+    px, py = p
+    m = len(polygon)
+    edges = []
+    inside = True
+    least = math.inf
+    for i in range(m):
+        ax, ay = polygon[i]
+        bx, by = polygon[(i + 1) % m]
+        ex, ey = bx - ax, by - ay
+        length = math.sqrt(ex * ex + ey * ey)
+        side = (ex * (py - ay) - ey * (px - ax)) / length
+        inside = inside and side >= 0
+        least = min(least, side)
+        edges.append((ax, ay, ex, ey, length))
+    if inside:
+        return least
+    near = math.inf
+    for ax, ay, ex, ey, length in edges:
+        s = ((px - ax) * ex + (py - ay) * ey) / (length * length)
+        s = min(max(s, 0.0), 1.0)
+        dx, dy = ax + s * ex - px, ay + s * ey - py
+        near = min(near, math.sqrt(dx * dx + dy * dy))
+    return -near
+
+
+def signed_margins(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """:func:`signed_margin` of each point (N, 2) to one polygon, at once (the same
+    operations, element-wise).  (N,)"""
+    P = np.asarray(points, dtype=float)[:, :2]
+    if len(polygon) <= 2:
+        return np.array([signed_margin(p, polygon) for p in P])
+    a, e, length = polygon_edges(polygon)
+    side = (e[:, 0] * (P[:, 1, None] - a[:, 1]) - e[:, 1] * (P[:, 0, None] - a[:, 0])) / length
+    out = side.min(axis=1)
+    outside = ~(side >= 0).all(axis=1)
+    if outside.any():
+        d = P[outside, None, :] - a
+        s = np.clip((d * e).sum(axis=2) / length**2, 0.0, 1.0)
+        nearest = a + s[:, :, None] * e
+        out[outside] = -np.linalg.norm(nearest - P[outside, None, :], axis=2).min(axis=1)
+    out[~np.isfinite(P).all(axis=1)] = np.nan
+    return out
+
+
 def floor_support_margin(
     zmp: np.ndarray,
     corners: np.ndarray,
@@ -234,12 +288,23 @@ def floor_support_margin(
     its lowest corner(s). NaN where the ZMP is undefined or no foot is pressed. (N,)"""
     n = len(zmp)
     out = np.full(n, np.nan)
-    for r in np.flatnonzero(np.isfinite(zmp).all(axis=1) & loaded.any(axis=1)):
-        pts = []
-        for k in np.flatnonzero(loaded[r]):
-            down = on_floor[r, k]
-            if not down.any():
-                down = corners[r, k, :, 2] <= corners[r, k, :, 2].min()
-            pts.append(corners[r, k, down, :2])
-        out[r] = signed_margin(zmp[r], convex_hull(np.vstack(pts)))
+    rows = np.flatnonzero(np.isfinite(zmp).all(axis=1) & loaded.any(axis=1))
+    # as Python floats, row by row (numpy's per-call cost on 8 points was the walk's
+    # post-pass): the same hulls and the same operations as signed_margin's
+    xy, z = corners[rows, :, :, :2].tolist(), corners[rows, :, :, 2].tolist()
+    down_all, pressed, points = on_floor[rows].tolist(), loaded[rows].tolist(), zmp[rows].tolist()
+    for j, r in enumerate(rows.tolist()):
+        pts: list[tuple[float, float]] = []
+        for k, on in enumerate(pressed[j]):
+            if not on:
+                continue
+            down = down_all[j][k]
+            if not any(down):
+                lowest = min(z[j][k])
+                down = [h <= lowest for h in z[j][k]]
+            pts += [(x, y) for (x, y), d in zip(xy[j][k], down, strict=True) if d]
+        hull = _hull(pts)
+        out[r] = (
+            _margin(points[j], hull) if len(hull) >= 3 else signed_margin(zmp[r], np.array(hull))
+        )
     return out

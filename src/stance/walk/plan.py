@@ -34,7 +34,7 @@ from stance.servo import actuator_limits
 from stance.trajectory import TorsoTrajectory
 from stance.walk.footsteps import Gait, plan_footsteps, sole_polygon
 from stance.walk.references import WalkReferences
-from stance.zmp import convex_hull, signed_margin
+from stance.zmp import convex_hull, signed_margins
 
 REACH_USE = 0.95  # the fraction of a leg's reach a walk may use
 SPEED_USE = 0.4  # the fraction of the servos' no-load speed x reach the swing may average
@@ -102,10 +102,10 @@ def planned_zmp_margin(
         mid = 0.5 * (ph.t_start + min(end, t[-1]))
         soles = [sole_polygon(refs._rest(f, mid), size[f]) for f in ph.contacts]
         hull = convex_hull(np.vstack(soles))
-        for k in rows:
-            m = signed_margin(zmp[k], hull)
-            if m < worst:
-                worst, when = m, float(t[k])
+        margins = signed_margins(zmp[rows], hull)
+        k = int(np.argmin(margins))  # the first of the least, as the loop over rows found it
+        if margins[k] < worst:
+            worst, when = float(margins[k]), float(t[rows[k]])
     return float(worst), when
 
 
