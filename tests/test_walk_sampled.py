@@ -43,6 +43,14 @@ def test_the_same_floats_as_the_scalar_references(refs):
             np.testing.assert_array_equal(world[f][r], np.concatenate([p, pd, pdd, y]))
 
 
+def test_the_zmp_reference_at_every_sample(refs):
+    """The plan's ZMP reference (the LIPM's input, made with zmp_references) is
+    zmp_reference's, sample by sample."""
+    refs, _ = refs
+    want = np.array([refs.zmp_reference(float(x)) for x in refs.times])
+    np.testing.assert_array_equal(refs.zmp_ref, want)
+
+
 def test_the_instants_cover_every_phase(refs):
     refs, t = refs
     for f in refs.start:

@@ -134,7 +134,9 @@ class WalkReferences:
         # reference after the walk, so the samples before are unchanged.
         n = int(np.ceil(max(t_end, horizon) / T)) + 3
         self.times = np.arange(n) * T
-        zmp = np.array([self.zmp_reference(t) for t in self.times])
+        from stance.walk.sampled import zmp_references  # zmp_reference at every sample
+
+        zmp = zmp_references(self, self.times)
         gains = preview_gains(T, c0[2] - floor_z, preview)
         self.com_x, self.zmp_x = com_from_zmp(gains, zmp[:, 0], np.array([c0[0], 0, 0]))
         self.com_y, self.zmp_y = com_from_zmp(gains, zmp[:, 1], np.array([c0[1], 0, 0]))
