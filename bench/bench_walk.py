@@ -1,7 +1,9 @@
 """The walk's benchmarks (issue 13): simulated seconds per wall second of the 20-step walk in
-each engine (the QP law under torques in both, and on the servos in MuJoCo), beside a
-peer in the same run: MuJoCo's bare ``mj_step`` on the same scene for the same simulated
-time (what the physics alone costs); and the largest lateral push the servo walk survives
+each engine (the QP law under torques in both, and on the servos in MuJoCo; ours in the
+compiled loop where it is built, issue 26, and in the Python loop, its peer in the same
+run), beside a peer in the same run: MuJoCo's bare ``mj_step`` on the same scene for the
+same simulated time (what the physics alone costs); and the largest lateral push the servo
+walk survives
 in MuJoCo (bisection on the impulse, applied for 0.05 s at the base's centre of mass in the
 middle of the third single support).
 
@@ -47,16 +49,18 @@ def bare_mujoco(s) -> float:
 
 def speed(steps: int) -> dict:
     out = {}
-    for name, kw in (
-        ("stance_qp_torque", dict(engine="stance")),
-        ("mujoco_qp_torque", dict(engine="mujoco")),
-        ("mujoco_qp_servo", SERVO),
+    for name, kw, step in (
+        ("stance_qp_torque", dict(engine="stance"), "auto"),  # compiled where built
+        ("stance_qp_torque_python", dict(engine="stance"), "python"),
+        ("mujoco_qp_torque", dict(engine="mujoco"), "auto"),
+        ("mujoco_qp_servo", SERVO, "auto"),
     ):
         s = scenario(steps, **kw)
         t0 = time.perf_counter()
-        run = simulate(s)
+        run = simulate(s, step=step)
         wall = time.perf_counter() - t0
         out[name] = {
+            "step": run.summary["step"],
             "simulated_s": s.duration,
             "wall_s": wall,
             "sim_s_per_wall_s": s.duration / wall,
