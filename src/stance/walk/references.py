@@ -45,6 +45,12 @@ def ramp(tau: float) -> float:
     return tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
 
 
+def ramps(tau: np.ndarray) -> np.ndarray:
+    """:func:`ramp` element-wise (the same operations)."""
+    tau = np.minimum(np.maximum(tau, 0.0), 1.0)
+    return tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
+
+
 def swing_ramp(tau: float, accel: float = 0.5) -> float:
     """The swing's horizontal progress in [0, 1]: its speed rises along a half cosine over the
     first ``accel`` of the swing, holds, and falls over the last ``accel`` (zero speed and
@@ -134,8 +140,6 @@ class WalkReferences:
         # reference after the walk, so the samples before are unchanged.
         n = int(np.ceil(max(t_end, horizon) / T)) + 3
         self.times = np.arange(n) * T
-        from stance.walk.sampled import zmp_references  # zmp_reference at every sample
-
         zmp = zmp_references(self, self.times)
         gains = preview_gains(T, c0[2] - floor_z, preview)
         self.com_x, self.zmp_x = com_from_zmp(gains, zmp[:, 0], np.array([c0[0], 0, 0]))
@@ -331,3 +335,35 @@ class WalkReferences:
             (yc - ya) / (2 * FD),
             (yc - 2 * yb + ya) / FD**2,
         )
+
+
+def zmp_references(refs, t: np.ndarray) -> np.ndarray:
+    """``refs.zmp_reference(t)`` at each t (its branches in its order, the same operations
+    element-wise): the plan's ZMP reference at every LIPM sample.  (N, 2)"""
+    steps = refs.steps
+    first, last = steps[0], steps[-1]
+    out = np.empty((len(t), 2))
+    c0 = refs.c0[:2]
+    hold = START_HOLD * first.t_lift
+    todo = np.ones(len(t), dtype=bool)
+    m = t <= first.t_lift
+    centre = np.array(refs.start[first.stance][:2])
+    out[m] = c0 + ramps((t[m] - hold) / (first.t_lift - hold))[:, None] * (centre - c0)
+    todo &= ~m
+    for i, s in enumerate(steps):
+        here = np.array(refs._rest(s.stance, s.t_lift)[:2])
+        m = todo & (t <= s.t_land)
+        out[m] = here
+        todo &= ~m
+        nxt = steps[i + 1] if i + 1 < len(steps) else None
+        if nxt is not None:
+            m = todo & (t <= nxt.t_lift)
+            there = np.array(s.land[:2])
+            r = ramps((t[m] - s.t_land) / (nxt.t_lift - s.t_land))
+            out[m] = here + r[:, None] * (there - here)
+            todo &= ~m
+    here = np.array(refs._rest(last.stance, last.t_land)[:2])
+    mid = 0.5 * (here + np.array(last.land[:2]))
+    span = max(END_SHIFT * (refs.t_end - last.t_land), 1e-9)
+    out[todo] = here + ramps((t[todo] - last.t_land) / span)[:, None] * (mid - here)
+    return out

@@ -3,7 +3,8 @@
 element-wise operations in the scalar code's order (the same floats where numpy's array
 and scalar functions agree: the tests compare them), for the compiled loop's tables
 (:mod:`stance.fast.walk`): a Python call per instant costs ~0.4 ms, the whole walk's table
-this way ~50 ms; and for the plan's ZMP reference at every LIPM sample (:func:`zmp_references`).
+this way ~50 ms (the plan's ZMP reference at every LIPM sample is made so too:
+:func:`stance.walk.references.zmp_references`).
 
 Rotations act through numpy's matmul on stacks of the scalar code's matrices (the same
 BLAS call per matrix). A foot whose steps overlap (not ordered in time) is evaluated one
@@ -15,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from stance.walk.footsteps import rotation
-from stance.walk.references import END_SHIFT, FD, START_HOLD, WalkReferences
+from stance.walk.references import FD, WalkReferences, ramps
 
 
 def _rotations(yaw: np.ndarray) -> np.ndarray:
@@ -32,16 +33,11 @@ def _turns(yaw: np.ndarray) -> np.ndarray:
     return R
 
 
-def _ramp(tau: np.ndarray) -> np.ndarray:
-    tau = np.minimum(np.maximum(tau, 0.0), 1.0)
-    return tau - np.sin(2 * np.pi * tau) / (2 * np.pi)
-
-
 def _swing_ramp(tau: np.ndarray, accel: float) -> np.ndarray:
     """swing_ramp, element-wise."""
     tau = np.minimum(np.maximum(tau, 0.0), 1.0)
     if accel >= 0.5:
-        return _ramp(tau)
+        return ramps(tau)
     peak = 1.0 / (1.0 - accel)
 
     def rise(x):
@@ -158,35 +154,4 @@ def world_foot(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarray:
     out = np.empty((len(t), 12))
     out[:, :3], out[:, 3:6], out[:, 6:9] = b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2
     out[:, 9], out[:, 10], out[:, 11] = yb, (yc - ya) / (2 * FD), (yc - 2 * yb + ya) / FD**2
-    return out
-
-
-def zmp_references(refs: WalkReferences, t: np.ndarray) -> np.ndarray:
-    """``refs.zmp_reference(t)`` at each t (its branches in its order).  (N, 2)"""
-    steps = refs.steps
-    first, last = steps[0], steps[-1]
-    out = np.empty((len(t), 2))
-    c0 = refs.c0[:2]
-    hold = START_HOLD * first.t_lift
-    todo = np.ones(len(t), dtype=bool)
-    m = t <= first.t_lift
-    centre = np.array(refs.start[first.stance][:2])
-    out[m] = c0 + _ramp((t[m] - hold) / (first.t_lift - hold))[:, None] * (centre - c0)
-    todo &= ~m
-    for i, s in enumerate(steps):
-        here = np.array(refs._rest(s.stance, s.t_lift)[:2])
-        m = todo & (t <= s.t_land)
-        out[m] = here
-        todo &= ~m
-        nxt = steps[i + 1] if i + 1 < len(steps) else None
-        if nxt is not None:
-            m = todo & (t <= nxt.t_lift)
-            there = np.array(s.land[:2])
-            r = _ramp((t[m] - s.t_land) / (nxt.t_lift - s.t_land))
-            out[m] = here + r[:, None] * (there - here)
-            todo &= ~m
-    here = np.array(refs._rest(last.stance, last.t_land)[:2])
-    mid = 0.5 * (here + np.array(last.land[:2]))
-    span = max(END_SHIFT * (refs.t_end - last.t_land), 1e-9)
-    out[todo] = here + _ramp((t[todo] - last.t_land) / span)[:, None] * (mid - here)
     return out
