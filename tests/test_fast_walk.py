@@ -30,6 +30,8 @@ from stance.walk_cli import walk_duration
 from test_fast_qp import _compare, _pair, _within
 from test_fast_runs import _same_polygon
 
+pytestmark = pytest.mark.slow(weight=1)  # half a minute of simulation: scheduled early
+
 TOL = 1e-10  # every logged array, run against run (measured: see the module docstring)
 STEPS = 4
 

@@ -6,9 +6,11 @@
 //
 //   cpp/controller.hpp  eq. (9)-(11): stance.control.operational (active and swing feet)
 //   cpp/laws.hpp        eq. (12) (PaperLaw) and constrained inverse dynamics
-//   cpp/qp.hpp          the whole-body QP law (QPLaw, proxsuite), wrench_cone.hpp its cones
+//   cpp/qp.hpp          the whole-body QP law (QPLaw, proxsuite), wrench_cone.hpp its cones,
+//                       world_tasks.hpp a walk's CoM and world swing-foot tasks
 //   cpp/dynamics.hpp    eq. (1)-(4), the semi-implicit step, the touch-down impact
-//   cpp/trajectory.hpp  eq. (5) profiles summed per axis, the plan's load shares
+//   cpp/trajectory.hpp  eq. (5) profiles summed per axis, the plan's load shares, a walk's
+//                       references as sampled in Python (WorldRefs)
 //   cpp/support.hpp     ZMP, convex hull, signed margin
 //   cpp/loop.hpp        the loop: contact schedule, law, step, log row, joint reference
 //   cpp/layout.hpp      the ABI's struct layout, checked against ctypes by a test

@@ -17,7 +17,6 @@
 // tracks its contact frame in the world and the CoM its planned horizontal path.
 #pragma once
 
-#include <pinocchio/algorithm/center-of-mass.hpp>
 #include <proxsuite/proxqp/dense/dense.hpp>
 
 #include <Eigen/QR>
@@ -29,6 +28,7 @@
 #include "controller.hpp"
 #include "dynamics.hpp"
 #include "trajectory.hpp"
+#include "world_tasks.hpp"
 #include "wrench_cone.hpp"
 
 namespace sf
@@ -105,8 +105,8 @@ namespace sf
     Mat H, Hq, A, C, G, N, P, AJ, Jj, K;
     Mat6x J6h, J6a, Jw;
     std::vector<int> all_cols; // 0 .. nv - 1: a task on every acceleration
-    std::unique_ptr<Data> com_data; // the CoM task's own pass (the law's data stays as is)
-    Vec h, g, b, l, u, lb, ub, f0, x, F, rhs, alpha, cx, post, kkt, a0;
+    ComTask com;               // a walk's CoM task (world_tasks.hpp)
+    Vec h, g, b, l, u, lb, ub, f0, x, F, rhs, alpha, cx, post, kkt;
     int nz, status, active, iterations, solver_status;
     std::unique_ptr<Solver> qp;
     int shape[3];
@@ -190,52 +190,6 @@ namespace sf
       }
     }
 
-    // QPLaw._world_foot: swinging foot i's contact frame (linear, angular, world axes)
-    // toward the plan's pose at t, the sole flat: the rows into Jw, the target returned.
-    Vec6 world_foot(int i, double t, const Controller & ctrl, const Dynamics & dyn)
-    {
-      const Model & model = dyn.model;
-      // at (q, v), a = 0, joint Jacobians; getFrameJacobian writes the frame's placement
-      // there again (the same value), as the Python's does
-      Data & data = const_cast<Data &>(dyn.data);
-      const pin::FrameIndex fid = dyn.frame[i];
-      const double * r = ctrl.world.world_foot(i, t);
-      const Vec3 p_d(r[0], r[1], r[2]), pd_d(r[3], r[4], r[5]), pdd_d(r[6], r[7], r[8]);
-      Jw.setZero();
-      pin::getFrameJacobian(model, data, fid, LWA, Jw);
-      const pin::SE3 & M = data.oMf[fid];
-      const pin::Motion vel = pin::getFrameVelocity(model, data, fid, LWA);
-      const pin::Motion acc = pin::getFrameClassicalAcceleration(model, data, fid, LWA);
-      const Vec3 e_rot = pin::log3(Mat3(M.rotation() * rot_z(r[9]).transpose()));
-      const Vec3 w_d(0.0, 0.0, r[10]), wd_d(0.0, 0.0, r[11]);
-      Vec6 target;
-      target.head<3>() = pdd_d + ctrl.kd * (pd_d - vel.linear()) +
-                         ctrl.kp * (p_d - M.translation()) - acc.linear();
-      target.tail<3>() = wd_d + ctrl.kd * (w_d - vel.angular()) - ctrl.kp * e_rot - acc.angular();
-      return target;
-    }
-
-    // QPLaw._com: the CoM's horizontal rows (2, nv) into Jw's top and the acceleration
-    // they must give (eq. 11 on the plan's CoM), from a pass of its own at (q, v).
-    Vec2 com_task(double t, const Vec & q, const Vec & v, const Controller & ctrl,
-                  const Dynamics & dyn)
-    {
-      if (!com_data)
-        com_data.reset(new Data(dyn.model));
-      Data & d = *com_data;
-      const double * r = ctrl.world.com_at(t);
-      const auto & Jc = pin::jacobianCenterOfMass(dyn.model, d, q, true);
-      Jw.setZero();
-      Jw.topRows<2>() = Jc.topRows<2>();
-      a0.setZero(dyn.nv);
-      pin::centerOfMass(dyn.model, d, q, v, a0, true);
-      const Vec3 c = d.com[0], cd = d.vcom[0], drift = d.acom[0];
-      Vec2 target;
-      for (int j = 0; j < 2; ++j)
-        target[j] = r[6 + j] + ctrl.kd * (r[3 + j] - cd[j]) + ctrl.kp * (r[j] - c[j]) - drift[j];
-      return target;
-    }
-
     // QPLaw._tasks: the reference foot's pose relative to the torso (the torso's motion),
     // a swinging foot's (relative, or with world references in the world), the CoM (world
     // references), the arms' PD, the legs' posture.
@@ -260,7 +214,7 @@ namespace sf
           continue;
         if (f != ref && world)
         {
-          const Vec6 target = world_foot(f, t, ctrl, dyn);
+          const Vec6 target = world_foot_task(f, t, ctrl, dyn, Jw);
           task(all_cols.data(), dyn.nv, Jw, target, ws);
           continue;
         }
@@ -269,7 +223,7 @@ namespace sf
       }
       if (world && cfg.w_com > 0)
       {
-        const Vec2 target = com_task(t, q, v, ctrl, dyn);
+        const Vec2 target = com(t, q, v, ctrl, dyn, Jw);
         task(all_cols.data(), dyn.nv, Jw.topRows<2>(), target, Vec2::Constant(cfg.w_com));
       }
       for (const int j : ctrl.other) // the arms: identity rows
