@@ -115,6 +115,31 @@ def test_strides_are_clipped_to_the_reach_and_the_servos_speed():
     assert max(strides) == pytest.approx(limit, abs=1e-12)
 
 
+def test_the_stride_clip_uses_the_one_servo_model_the_qp_and_robot_play_use(robot):
+    """Issue 25: the footstep planner's speed clip is the QP's joint speed bound, robot play's
+    loaded speed (0.7 x the AX-12A's 4.63 rad/s no-load speed at 9 V) less ``[qp]
+    speed_margin``: by hand, stride limit = 0.5 x SPEED_USE x bound x reach x single support;
+    a larger margin clips shorter strides in proportion."""
+    from stance import servo
+    from stance.legs import leg_geometry
+    from stance.run.setup import qp_speed_limits
+    from stance.walk.plan import SPEED_USE
+
+    s = load_scenario("walk").with_overrides(walk_stride=0.2)
+    setup = make_setup(s)
+    bound = qp_speed_limits(setup)  # what the QP holds the joints to
+    loaded = servo.loaded_speed(setup.robot.description)
+    assert loaded == pytest.approx(0.7 * 59.0 * 2 * np.pi / 60 * 9.0 / 12.0)  # 3.24 rad/s
+    assert bound == pytest.approx(loaded * (1.0 - s.qp_speed_margin))
+    reach = min(leg_geometry(setup.robot, f).reach for f in setup.feet)
+    single = s.walk_step_time * (1.0 - s.walk_dsp_ratio)
+    want = 0.5 * SPEED_USE * float(np.min(bound)) * reach * single
+    notes = setup.plan.notes
+    assert notes["strides_clipped"] and notes["stride_limit_m"] == pytest.approx(want, rel=1e-12)
+    wider = make_setup(s.with_overrides(qp_speed_margin=0.6)).plan.notes["stride_limit_m"]
+    assert wider == pytest.approx(want * 0.4 / 0.8, rel=1e-12)
+
+
 @pytest.mark.parametrize(
     "kw",
     [

@@ -14,9 +14,15 @@ refused naming the time; the summary's ``plan.planned_zmp_margin_m`` gives its m
 Reach and speed (stated): a leg reaches its ankle ``sqrt(L^2 - H^2)`` ahead of its hip, with
 ``L = (1 - 0.05) reach`` and H the hip's height above the ankle at the start posture: the
 feet can be ``2 sqrt(L^2 - H^2)`` apart with the torso between them (``max_stride``); the
-swing foot's average speed is at most ``0.4 x`` the servos' no-load speed times the leg's
-reach (its joints' rates scale with it; the ramp's peak is twice the average, and the
-summary reports the joints' actual peak against their limit).
+swing foot's average speed is at most ``0.7 x`` the QP's joint speed bound times the leg's
+reach (its joints' rates scale with it; the summary reports the joints' actual peak against
+their limit). For a robot on servos that bound is the one servo model's: ``robot play``'s
+loaded speed (:func:`stance.servo.loaded_speed`, the AX-12A at 9 V: 3.24 rad/s) less
+``[qp] speed_margin`` (``stance.run.setup.qp_speed_limits``; the shipped walk: 0.8 x 3.24 =
+2.59 rad/s); else the robot file's velocity limits. The 0.7 is a heuristic, not a
+derivation: it is the clip of earlier releases (0.4 x the 4.63 rad/s no-load speed, 1.85
+rad/s) restated on the QP's bound (0.7 x 2.59 = 1.81 rad/s); what holds the joints is the
+QP's bound itself.
 """
 
 from __future__ import annotations
@@ -24,20 +30,20 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
+from stance import servo
 from stance.errors import ScenarioError
 from stance.legs import leg_extension, leg_geometry
 from stance.model.build import RobotModel
 from stance.run.plan import Plan
 from stance.run.schedule import ContactSchedule, Phase
 from stance.scenario import Scenario
-from stance.servo import actuator_limits
 from stance.trajectory import TorsoTrajectory
 from stance.walk.footsteps import Gait, plan_footsteps, sole_polygon
 from stance.walk.references import WalkReferences
 from stance.zmp import convex_hull, signed_margin
 
 REACH_USE = 0.95  # the fraction of a leg's reach a walk may use
-SPEED_USE = 0.4  # the fraction of the servos' no-load speed x reach the swing may average
+SPEED_USE = 0.7  # the fraction of the QP's joint speed bound x reach the swing may average
 
 
 def gait_of(s: Scenario) -> Gait:
@@ -81,6 +87,15 @@ def limits(robot: RobotModel, q0: np.ndarray, speed: float) -> tuple[float, floa
     return min(strides), min(speeds)
 
 
+def top_speed(robot: RobotModel, margin: float) -> np.ndarray:
+    """The QP's joint speed bound (n,) [rad/s]: on servos, ``robot play``'s loaded speed
+    (:func:`stance.servo.loaded_speed`) times ``1 - margin`` (``[qp] speed_margin``), else
+    the actuators' limits (as ``stance.run.setup.qp_speed_limits``)."""
+    if getattr(robot.description, "servo_bus", None) is not None:
+        return servo.loaded_speed(robot.description) * (1.0 - margin)
+    return servo.actuator_limits(robot)[1]
+
+
 def _size(sole) -> tuple[float, float]:
     return float(sole[0]), float(sole[1])
 
@@ -112,7 +127,7 @@ def planned_zmp_margin(
 def plan(robot: RobotModel, q0: np.ndarray, s: Scenario) -> Plan:
     """The walk's plan (see the module docstring)."""
     gait = gait_of(s)
-    speed = float(np.min(actuator_limits(robot)[1]))  # [rad/s] the joints' top speed
+    speed = float(np.min(top_speed(robot, s.qp_speed_margin)))  # [rad/s]
     start = sole_poses(robot, q0)
     size = {f: _size(robot.description.foot(f).sole_size) for f in robot.feet}
     max_stride, max_speed = limits(robot, q0, speed)
