@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stance import servo as servo_model
 from stance.errors import DescriptionError
 from stance.model.description import RobotDescription
 
@@ -73,7 +74,9 @@ class ServoMap:
             )
         res = bus.resolution
         rpm = 2.0 * math.pi / 60.0  # [rad/s] per rpm
-        max_speed = bus.no_load_speed_rpm * rpm * bus.supply_voltage / bus.nominal_voltage
+        # the one servo model's speeds (stance.servo): what plans and simulations are bounded by
+        max_speed = servo_model.ServoParams.from_bus(bus).no_load_speed
+        loaded = servo_model.loaded_speed(desc)
         derate = desc.servo_safety.loaded_speed_fraction
         channels = []
         for col, joint in enumerate(desc.joints):
@@ -101,7 +104,7 @@ class ServoMap:
                     lower_by=lower_by,
                     upper_by=upper_by,
                     velocity=min(joint.velocity, max_speed),
-                    velocity_loaded=min(joint.velocity, derate * max_speed),
+                    velocity_loaded=float(loaded[col]),
                 )
             )
         return cls(
