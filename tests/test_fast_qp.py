@@ -121,14 +121,45 @@ def lift_run(robot):
 
 def test_double_support_with_bounds_binding(robot, paper_run):
     """The paper's run with TIGHT settings: bounds bind at most ticks (measured 23 of 25),
-    the same number of them as in Python at each."""
+    the same number of them as in Python at each. The torques alone (no servo line: with
+    it, K_emf v at the run's 1.9 rad/s leaves so little of 0.25 N m that two ticks solve
+    on one side and are infeasible on the other; the line's own test is below)."""
     s = load_scenario().with_overrides(**NO_LIMITS)
-    setup, law, engine = _pair(robot, s, **TIGHT)
+    setup, law, engine = _pair(robot, s, **TIGHT, emf=None)
     log = paper_run.log
     rows = np.linspace(0, len(log) - 1, 25).astype(int)
     worst = _compare(setup, law, engine, log, rows)
     _within(worst)
     assert worst["binding"] >= 20 and worst["fallback"] == 0, worst
+
+
+def test_double_support_on_the_servo_line(robot, paper_run):
+    """The servos' torque-speed line (QPSettings.emf, torque actuation of the Bioloid):
+    torques capped at 0.3 N m, the CoP as TIGHT: a moving joint (over 0.1 rad/s) has
+    ``|tau + K_emf v'|`` on the cap at 15 of 25 ticks (measured; its K_emf v up to 0.27
+    N m), every tick solves, and both sides agree to TOL."""
+    s = load_scenario().with_overrides(**NO_LIMITS)
+    cap = 0.3
+    setup, law, engine = _pair(robot, s, **(TIGHT | {"torque_limits": cap}))
+    st = law.settings
+    assert st.emf is not None and (st.emf > 0).all()
+    log = paper_run.log
+    rows = np.linspace(0, len(log) - 1, 25).astype(int)
+    worst = _compare(setup, law, engine, log, rows)
+    _within(worst)
+    assert worst["fallback"] == 0, worst
+    on_line = 0
+    contacts = setup.initial_contacts()  # double support throughout
+    check = make_law(setup)
+    check.settings = replace(st)
+    for k in rows:
+        t, q, v = float(log["t"][k]), log["q"][k], log["v"][k]
+        out = check(t, q, v, contacts)
+        a = check.problem.x[: robot.nv]
+        line = np.abs(out.tau[6:] + st.emf * (v[6:] + st.damping_step * a[6:]))
+        assert line.max() <= cap + 1e-9  # proxsuite's eps_abs 1e-10 on the row, and rounding
+        on_line += bool(((line > cap - 1e-9) & (np.abs(v[6:]) > 0.1)).any())
+    assert on_line >= 15, on_line
 
 
 def test_double_support_as_run_and_the_joint_objective(robot, paper_run):

@@ -21,6 +21,11 @@ Inequalities:
   ``cop_margin`` for the centre of pressure, the yaw moment bound, and a normal force of at
   least ``min_normal_force`` of the weight times the foot's load share;
 * joint torques within the actuators' (the servo's stall torque at its supply voltage);
+  with ``emf`` (a robot on servos planned in torque actuation, whose model lacks the
+  motor's back-EMF) the servo's torque-speed line instead (:mod:`stance.servo`: the drive
+  gives at most ``L tau_s`` less the back-EMF torque ``K_emf qdot``),
+  ``-L tau_s <= tau_j + K_emf,j v_j' <= L tau_s``, at the velocity ``v' = v + dt a`` of the
+  damping feedforward (:mod:`stance.control.inverse_dynamics`, ``dt = damping_step``);
 * joint accelerations within viability bounds for the position limits and within the
   speed limits, and every leg's hip-to-ankle distance viably below ``(1 - reach_margin)``
   of its reach (:mod:`stance.control.bounds`): the legs never straighten into the
@@ -86,6 +91,10 @@ class QPSettings:
     torque_limits: np.ndarray  # (n,) [N m]
     velocity_limits: np.ndarray  # (n,) [rad/s]
     damping_step: float = 0.0  # [s] see stance.control.inverse_dynamics
+    # (n,) [N m s/rad] the servos' back-EMF K_emf where the model lacks it (torque actuation
+    # of a robot on servos, stance.servo.emf_damping): the torque rows bound tau + K_emf v'
+    # (the servo's torque-speed line, see _inequalities); None: the torques alone
+    emf: np.ndarray | None = None
     objective: str = "task"  # "task" (weighted tasks) or "joint" (the inverse dynamics law's)
     weights: QPWeights = field(default_factory=QPWeights)
     min_normal_force: float = 0.01  # [fraction of the weight] per foot, times its share
@@ -285,7 +294,15 @@ class QPLaw:
         return J, target
 
     def _inequalities(self, q, v, terms, ct, contacts, G, N, f0, alpha):
-        """C (m, nx), l, u: wrench cones, torque limits, reach bounds."""
+        """C (m, nx), l, u: wrench cones, torque limits, reach bounds.
+
+        The torque rows: ``tau_j = (H_j + dt D_j) a + h_j - Jc_j^T F`` within
+        ``±torque_limits``; with ``emf`` (K_emf) the servo's torque-speed line
+        (:mod:`stance.servo`'s docstring: ``tau = tau_s u - K_emf qdot - ...``, ``|u| <= L``),
+        ``|tau_j + K_emf,j v_j'| <= L tau_s`` at ``v' = v + dt a``, ``dt = damping_step``:
+        the velocity at which the damping feedforward charges the joint's friction (the
+        engine's implicit step, :mod:`stance.control.inverse_dynamics`), so the row adds
+        ``dt K_emf`` to the diagonal as the damping does and ``K_emf v`` to the constant."""
         robot, st = self.robot, self.settings
         nv, nz, n = robot.nv, N.shape[1], robot.nv - 6
         cones = [self._cone(f) for f in contacts.feet]
@@ -309,10 +326,14 @@ class QPLaw:
         Jj = ct.Jc[:, 6:].T  # (n, 6k)
         Hd = terms.H[6:] + 0.0  # + diag(dt D) on the joints' diagonal (as H[6:] + diag)
         Hd.reshape(-1)[6 :: nv + 1] += st.damping_step * terms.damping[6:]  # Hd[i, 6 + i]
+        if st.emf is not None:  # + K_emf v' = K_emf (v + dt a): the servo's line
+            Hd.reshape(-1)[6 :: nv + 1] += st.damping_step * st.emf
         rows = slice(r0, r0 + n)
         C[rows, :nv] = Hd - Jj @ G
         C[rows, nv:] = -Jj @ N
         c = terms.h[6:] - Jj @ f0
+        if st.emf is not None:
+            c += st.emf * v[6:]
         lo[rows] = -st.torque_limits - c
         hi[rows] = st.torque_limits - c
         r0 += n

@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 6  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 7  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -205,6 +205,7 @@ class _QPConfig(C.Structure):
         ("torque_limits", P_DBL),
         ("velocity_limits", P_DBL),
         ("damping_step", C.c_double),
+        ("emf", P_DBL),
         ("min_normal_force", C.c_double),
         ("cop_margin", C.c_double),
         ("limit_deceleration", C.c_double),

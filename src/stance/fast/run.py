@@ -201,6 +201,7 @@ def make_qp_setup(setup, law) -> QPSetup:
         torque_limits=np.asarray(st.torque_limits, dtype=float),
         velocity_limits=np.asarray(st.velocity_limits, dtype=float),
         damping_step=st.damping_step,
+        emf=np.zeros(robot.n_joints) if st.emf is None else np.asarray(st.emf, dtype=float),
         min_normal_force=st.min_normal_force,
         cop_margin=st.cop_margin,
         limit_deceleration=st.limit_deceleration,

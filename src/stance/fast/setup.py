@@ -132,6 +132,7 @@ class QPSetup:
     torque_limits: np.ndarray  # (n,) [N m]
     velocity_limits: np.ndarray  # (n,) [rad/s]
     damping_step: float  # [s]
+    emf: np.ndarray  # (n,) [N m s/rad] QPSettings.emf, zeros where None
     min_normal_force: float  # [fraction of the weight]
     cop_margin: float
     limit_deceleration: float  # [rad/s^2]

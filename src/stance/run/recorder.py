@@ -20,7 +20,7 @@ from stance.engines.base import StepOutput
 from stance.legs import leg_extension_placed
 from stance.rotations import matrix_to_rpy
 from stance.run.reference import Tick
-from stance.run.setup import Setup
+from stance.run.setup import Setup, damping_step, servo_torque_line
 from stance.runlog import RunLog, array_shapes
 from stance.zmp import (
     centroidal_momenta,
@@ -169,6 +169,25 @@ class Recorder:
             zmp_from_momentum_rates(h, c, robot, self.s.dt, self.s.floor_z) if m >= 2 else np.nan
         )
 
+    def _torque_line(self) -> dict[str, Any]:
+        """The servos' torque-speed line the logged torques face where the model lacks the
+        back-EMF (:func:`stance.run.setup.servo_torque_line`), as ``meta["torque_line"]``:
+        ``max_torque`` L tau_s and ``emf`` K_emf (n,), and ``velocity_step`` [s] the
+        damping feedforward's step (:func:`stance.run.setup.damping_step`), at whose end
+        velocity the QP bounds the line; none where there is no line."""
+        line = servo_torque_line(self.setup)
+        if line is None:
+            return {}
+        max_torque, emf = line
+        step = damping_step(self.s)
+        return {
+            "torque_line": {
+                "max_torque": max_torque.tolist(),
+                "emf": emf.tolist(),
+                "velocity_step": step,
+            }
+        }
+
     def log(self, m: int, extra_meta: dict[str, Any] | None = None) -> RunLog:
         """The first m rows as a RunLog, with the run's metadata."""
         robot, s, setup = self.robot, self.s, self.setup
@@ -199,5 +218,6 @@ class Recorder:
             "lower": robot.lower.tolist(),
             "upper": robot.upper.tolist(),
             "torque_limits": setup.torque_limits.tolist(),
-        } | (extra_meta or {})
+        }
+        meta |= self._torque_line() | (extra_meta or {})
         return RunLog({key: val[:m] for key, val in self.A.items()}, meta)

@@ -248,13 +248,15 @@ def make_law(setup: Setup) -> Law:
             posture=s.qp_posture,
             internal_forces=s.qp_internal_forces,
         )
+        torque_limits, emf = qp_torque_line(setup)
         settings = QPSettings(
             period=s.control_dt,
             friction=s.mj_friction,
             weight=robot.total_mass * 9.81,
-            torque_limits=setup.torque_limits,
+            torque_limits=torque_limits,
             velocity_limits=qp_speed_limits(setup),
             damping_step=damping_step(s),
+            emf=emf,
             objective=s.qp_objective,
             weights=weights,
             min_normal_force=s.qp_min_normal_force,
@@ -274,6 +276,32 @@ def make_law(setup: Setup) -> Law:
             setup.plan.references,
         )
     raise ScenarioError(f"{s.source}: control.law: got {s.law!r}; no such law")
+
+
+def servo_torque_line(setup: Setup) -> tuple[np.ndarray, np.ndarray] | None:
+    """(``L tau_s`` (n,) [N m], ``K_emf`` (n,) [N m s/rad]) of the servos' torque-speed line
+    (:mod:`stance.servo`: the drive gives at most ``L tau_s`` less the back-EMF torque
+    ``K_emf qdot``, so ``|tau + K_emf qdot| <= L tau_s``) where the simulated model lacks the
+    back-EMF: a robot with a ``[servo_bus]`` in torque actuation, ``K_emf`` of
+    :func:`stance.servo.emf_damping` on the robot file's own joint damping. None otherwise:
+    without a ``[servo_bus]``, and in servo actuation, whose model's joint damping already
+    holds ``K_emf`` (:func:`stance.servo.servo_robot`): its torques already subtract it."""
+    desc = setup.robot.description
+    if getattr(desc, "servo_bus", None) is None or setup.scenario.actuation == "servo":
+        return None
+    params = servo.params_of(desc)
+    emf = servo.emf_damping(params, setup.joint_damping)
+    return np.full(setup.robot.n_joints, params.max_torque), emf
+
+
+def qp_torque_line(setup: Setup) -> tuple[np.ndarray, np.ndarray | None]:
+    """The QP's torque bounds (n,) [N m] and back-EMF ``K_emf`` (n,) [N m s/rad] or None:
+    :func:`servo_torque_line` where there is one (the QP then bounds ``|tau + K_emf v'| <=
+    L tau_s``, :class:`stance.control.qp.QPSettings` ``emf``), else the actuators' limits
+    (:func:`stance.servo.actuator_limits`) alone: in servo actuation the model's torques
+    already subtract the back-EMF, and it is not counted twice."""
+    line = servo_torque_line(setup)
+    return (setup.torque_limits, None) if line is None else line
 
 
 def qp_speed_limits(setup: Setup) -> np.ndarray:

@@ -43,7 +43,7 @@ class Summary:
     vertical_force_max_n: float
     weight_n: float
     tau_max_nm: float
-    torque_limit_ratio_max: float  # max |tau_j| / the joint's actuator torque (meta torque_limits)
+    torque_limit_ratio_max: float  # max of torque_ratios: |tau_j| / its actuator's, or the line
     joint_limit_violation_max_rad: float  # worst excursion past a limit of the robot file
     joint_tracking_max_rad: float
     law_fallback_ticks: int  # control ticks where the QP failed and the law fell back
@@ -146,11 +146,33 @@ def _nanmax(x: np.ndarray) -> float:
     return float(np.nanmax(x)) if np.isfinite(x).any() else float("nan")
 
 
+def torque_ratios(log: RunLog, limits: np.ndarray | None = None) -> np.ndarray | None:
+    """Each row's joint torques against what their actuators give (N, n), None without
+    limits or rows: ``|tau| / limits`` (default ``meta["torque_limits"]``); where the log has
+    a servo torque-speed line (``meta["torque_line"]``: a robot on servos in torque
+    actuation, :func:`stance.run.setup.servo_torque_line`) ``|tau + K_emf v'| / (L tau_s)``,
+    the line the QP bounds (:mod:`stance.control.qp`), at its velocity ``v' = v + h a``:
+    ``a = (v_next - v) / dt`` the row's realised acceleration and ``h`` the damping
+    feedforward's step (``velocity_step``; h = dt: the next row's v), the last row at v."""
+    line = log.meta.get("torque_line")
+    if line is not None:
+        limits = np.asarray(line["max_torque"], dtype=float)
+    elif limits is None:
+        limits = np.asarray(log.meta.get("torque_limits", []), dtype=float)
+    if limits.size == 0 or not len(log["t"]):
+        return None
+    tau = log["tau"][:, 6:]
+    if line is None:
+        return np.abs(tau) / limits
+    v = log["v"][:, 6:]
+    v_end = v.copy()
+    v_end[:-1] += line["velocity_step"] / log.meta["dt"] * (v[1:] - v[:-1])
+    return np.abs(tau + np.asarray(line["emf"], dtype=float) * v_end) / limits
+
+
 def _torque_ratio(log: RunLog) -> float:
-    limits = np.asarray(log.meta.get("torque_limits", []), dtype=float)
-    if limits.size == 0 or not len(log):
-        return float("nan")
-    return float((np.abs(log["tau"][:, 6:]) / limits).max())
+    ratio = torque_ratios(log)
+    return float("nan") if ratio is None else float(ratio.max())
 
 
 def _limit_violation(log: RunLog) -> float:

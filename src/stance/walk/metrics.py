@@ -99,14 +99,20 @@ def limits_exceeded(log, robot: RobotModel, t_ok: float) -> list[dict[str, Any]]
             "detail": f"no upward floor force (the ZMP undefined) for {lost:.3f} s in all (from "
             f"t = {t[ok][undefined[0]]:.3f} s; tolerance {ZMP_UNDEFINED:g} s)",
         })  # fmt: skip
+    from stance.run.summary import torque_ratios  # the summary's: the servo line too
+
     torque, speed, _ = actuator_limits(robot)
     limits = np.asarray(log.meta.get("torque_limits", torque), dtype=float)
     names = list(log.meta.get("joint_names") or [j.name for j in robot.description.joints])
-    rates = [("joint speed", log["v"][ok, 6:], speed, "rad/s")]
-    if "tau" in log.arrays:
-        rates.insert(0, ("torque", log["tau"][ok, 6:], limits, "N m"))
-    for what, values, limit, unit in rates:
-        ratio = np.abs(values) / limit
+    rates = [("joint speed", np.abs(log["v"][ok, 6:]) / speed, speed, "rad/s")]
+    if "tau" in log.arrays:  # |tau| / limits, or |tau + K_emf v'| / (L tau_s) on the line
+        line = log.meta.get("torque_line")
+        bound = limits if line is None else np.asarray(line["max_torque"], dtype=float)
+        tau_ratio = torque_ratios(log, limits)
+        if tau_ratio is not None:
+            rates.insert(0, ("torque", tau_ratio[ok], bound, "N m"))
+    for what, ratio, limit, unit in rates:
+        values = ratio * limit
         if not ratio.size or not ratio.max() > LIMIT_RATIO:
             continue
         row, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)

@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 6
+#define SF_ABI_VERSION 7
 
 extern "C" {
 
@@ -97,6 +97,8 @@ struct SfQPConfig
   const double * torque_limits;   // (n,) [N m]
   const double * velocity_limits; // (n,) [rad/s]
   double damping_step;            // [s] the implicit friction's step (0: none)
+  const double * emf;             // (n,) [N m s/rad] the servos' back-EMF K_emf the torque
+                                  // rows add at v + damping_step a (QPSettings.emf; 0: none)
   double min_normal_force;        // [fraction of the weight] per foot, times its share
   double cop_margin;              // [fraction of the sole's half-sizes]
   double limit_deceleration;      // [rad/s^2]

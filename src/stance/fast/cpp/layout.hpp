@@ -83,6 +83,7 @@ namespace sf
         SF_F(SfQPConfig, w_internal_forces), SF_F(SfQPConfig, period),
         SF_F(SfQPConfig, friction), SF_F(SfQPConfig, weight), SF_F(SfQPConfig, torque_limits),
         SF_F(SfQPConfig, velocity_limits), SF_F(SfQPConfig, damping_step),
+        SF_F(SfQPConfig, emf),
         SF_F(SfQPConfig, min_normal_force), SF_F(SfQPConfig, cop_margin),
         SF_F(SfQPConfig, limit_deceleration), SF_F(SfQPConfig, reach_margin),
         SF_F(SfQPConfig, reach_deceleration), SF_F(SfQPConfig, posture_kp),

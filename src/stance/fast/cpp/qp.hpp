@@ -54,7 +54,7 @@ namespace sf
     double period, friction, weight, damping_step, min_normal_force, cop_margin;
     double limit_dec, reach_margin, reach_dec, posture_kp, posture_kd, eps;
     int max_iter;
-    Vec tau_max, v_max, q_posture;
+    Vec tau_max, v_max, emf, q_posture;
     std::vector<Mat17x6> U;            // per foot: its sole's cone, shrunk by the margin
     std::vector<pin::SE3> sole;        // per foot: the sole frame in its joint's frame
     std::vector<pin::JointIndex> hip, ankle;
@@ -72,6 +72,7 @@ namespace sf
     , eps(c.eps), max_iter(c.max_iter)
     , tau_max(Eigen::Map<const Vec>(c.torque_limits, n))
     , v_max(Eigen::Map<const Vec>(c.velocity_limits, n))
+    , emf(Eigen::Map<const Vec>(c.emf, n))
     , q_posture(Eigen::Map<const Vec>(c.q_posture, n))
     {
       if (objective != 0 && objective != 1)
@@ -330,10 +331,14 @@ namespace sf
       Ct.leftCols(nv) = H.bottomRows(n);
       for (int j = 0; j < n; ++j)
         Ct(j, 6 + j) += cfg.damping_step * dyn.damping[6 + j];
+      // the servo's torque-speed line (QPSettings.emf): + K_emf (v + dt a); 0 adds nothing
+      for (int j = 0; j < n; ++j)
+        Ct(j, 6 + j) += cfg.damping_step * cfg.emf[j];
       Ct.leftCols(nv).noalias() -= Jj * G;
       Ct.rightCols(nz).noalias() = -Jj * N;
       cx = h.tail(n);
       cx.noalias() -= Jj * f0;
+      cx += cfg.emf.cwiseProduct(v.tail(n));
       l.segment(r0, n) = -cfg.tau_max - cx;
       u.segment(r0, n) = cfg.tau_max - cx;
       for (int r = 0; r < nr; ++r)
