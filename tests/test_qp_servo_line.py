@@ -66,7 +66,8 @@ def test_the_settings_carry_the_line_by_hand(torque_setup):
 def test_torque_rows_are_the_line_by_hand(robot, torque_setup):
     """At the start posture with the right knee moving at v = -1.5 rad/s, the torque rows'
     bounds are those of the law without the line shifted by -K_emf v on the knee's row only
-    (u - l = 2 L tau_s on every row), and the knee's row gains dt K_emf on its diagonal."""
+    (u - l = 2 L tau_s on every row), and every row gains dt K_emf on its joint's
+    acceleration (the K_emf dt a of v'), as the damping feedforward's dt D."""
     setup, j, vj = torque_setup, 3, -1.5
     contacts = setup.initial_contacts()
     v = np.zeros(robot.nv)
