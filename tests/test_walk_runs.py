@@ -216,16 +216,20 @@ def test_a_walks_end_is_no_outlier_and_its_two_zmps_agree(after):
 
 
 def test_a_walk_far_outside_the_robots_limits_is_not_done(tmp_path, capsys):
-    """Issue 23: two steps of 0.055 m every 0.05 s (20 mm swing) do not fall in our engine but
+    """Issue 23: two steps of 0.055 m every 0.05 s (20 mm swing) did not fall in our engine but
     put the ZMP far outside the support and the torques and joint speeds far over their
-    limits (measured on the issue's gait: 136 mm, 5.5 and 2.7 times; on today's crouch and
-    speed bound: 29-90 mm, 4.0 and 3.0 times); it said "no fall" and exited 0. Now each limit is
-    a line, the walk's line says it is not a walk this robot can do, ``within_limits`` is
-    false and the exit code 1 (simulate's too)."""
+    limits (136 mm, 5.5 and 2.7 times); it said "no fall" and exited 0. Now each limit is a
+    line, the walk's line says it is not a walk this robot can do, ``within_limits`` is false
+    and the exit code 1 (simulate's too). The gait here is 0.1 s steps: at 0.05 s the run is
+    chaotic (the ZMP 29 to 90 mm outside after different tests in one process; since the
+    QP's torques follow the servos' speed-torque line it diverges at the first touch-down),
+    at 0.1 s it completes, the ZMP 58 mm outside and a torque 2.2 x its limit (measured).
+    The QP bounds joint speeds, so a completed QP walk keeps them; their line is tested on a
+    log made by hand (tests/test_walk_plan.py)."""
     from stance.sim_cli import run_done
 
     out = tmp_path / "fast"
-    argv = ["walk", "--step-time", "0.05", "--steps", "2", "--no-figures", "--quiet"]
+    argv = ["walk", "--step-time", "0.1", "--steps", "2", "--no-figures", "--quiet"]
     argv += ["--stride", "0.055", "--swing-height", "0.02"]
     assert main([*argv, "--out", str(out)]) == 1
     printed = capsys.readouterr().out
@@ -234,11 +238,9 @@ def test_a_walk_far_outside_the_robots_limits_is_not_done(tmp_path, capsys):
     assert not run_done(m) and run_done(m | {"within_limits": True, "stumbled": False})
     assert not run_done(m | {"within_limits": True, "stumbled": True})  # simulate's too
     got = {e["limit"]: e for e in m["limits_exceeded"]}
-    # all three limits, each past its tolerance; how far is chaotic at 0.05 s steps (the ZMP
-    # 29 to 90 mm outside in runs of this code after different tests in one process)
-    assert {"zmp", "torque", "joint speed"} <= set(got)
-    assert got["zmp"]["worst"] > 2 * got["zmp"]["tolerance"]  # 9.4 mm
-    assert got["torque"]["worst"] > LIMIT_RATIO and got["joint speed"]["worst"] > LIMIT_RATIO
+    assert {"zmp", "torque"} <= set(got)
+    assert got["zmp"]["worst"] > 2 * got["zmp"]["tolerance"]  # 9.3 mm
+    assert got["torque"]["worst"] > LIMIT_RATIO
     for e in got.values():
         assert f"  outside the robot's limits: {e['detail']}\n" in printed
     assert "the ZMP leaves the support polygon by up to " in got["zmp"]["detail"]
