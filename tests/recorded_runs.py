@@ -27,7 +27,9 @@ feedforward in the inverse-dynamics law (``control.damping_feedforward = false``
 MuJoCo's wrench of the first substep (``mujoco.wrench = "first"``) and no joint limits in
 our engine (``contact.joint_limits = false``) with MuJoCo's own joint-limit stiffness
 (``mujoco.limit_solref = [0.02, 1]``) and, in servo actuation, a new goal every step
-(``control.goal_rate = 0``, not robot play's rate, issue 25), the things added on purpose since; the summary keys
+(``control.goal_rate = 0``, not robot play's rate, issue 25) and no gearbox friction
+(:func:`legacy_robot`: the Bioloid's estimated 0.011 N m came with issue 25), the things
+added on purpose since; the summary keys
 whose definition issue 18 changed are listed in :data:`REDEFINED` with the reason, and
 compared nowhere else.
 """
@@ -83,6 +85,19 @@ def legacy_scenario(key: str):
         mj_limit_solref=(0.02, 1.0),
         goal_rate=0,
     )
+
+
+def legacy_robot(robot):
+    """``robot`` as recorded: its servos' gearbox without the Coulomb friction the robot file
+    has carried since issue 25 (an estimate; the recording had none)."""
+    from dataclasses import replace
+
+    from stance.model.build import RobotModel
+
+    desc = robot.description
+    if desc.servo_bus is None or desc.servo_bus.friction == 0.0:
+        return robot
+    return RobotModel(replace(desc, servo_bus=replace(desc.servo_bus, friction=0.0)))
 
 
 def scale(unit: str, weight: float) -> float | None:

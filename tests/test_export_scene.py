@@ -24,6 +24,7 @@ when it asks for an equal scenario (a different one would simply be made afresh)
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import mujoco
@@ -142,9 +143,9 @@ def test_a_servo_bus_with_gearbox_armature_and_friction(memo_setup, tmp_path):
     """A robot file whose servos have gearbox armature and Coulomb friction: the export carries
     both (``armature``, ``frictionloss``), as the engine simulates them."""
     head, bus = (ROBOTS / "bioloid.toml").read_text().split("[servo_bus]\n")
-    for key, value in (("armature", "2e-05"), ("friction", "0.01")):
-        assert f"\n{key} = 0.0 " in bus
-        bus = bus.replace(f"\n{key} = 0.0 ", f"\n{key} = {value} ", 1)
+    for key, value in (("armature", "2e-05"), ("friction", "0.02")):
+        bus, n = re.subn(rf"\n{key} = [0-9.e+-]+ ", f"\n{key} = {value} ", bus, count=1)
+        assert n == 1, key
     text = head + "[servo_bus]\n" + bus
     robot = tmp_path / "geared.toml"
     robot.write_text(text)
@@ -158,7 +159,7 @@ def test_a_servo_bus_with_gearbox_armature_and_friction(memo_setup, tmp_path):
     a, b = _arrays(m), _arrays(engine.model)
     engine.close()
     assert [k for k in a if not np.array_equal(a[k], b[k])] == []
-    assert (m.dof_frictionloss[6:] == 0.01).all() and (m.dof_frictionloss[:6] == 0).all()
+    assert (m.dof_frictionloss[6:] == 0.02).all() and (m.dof_frictionloss[:6] == 0).all()
     own = RobotModel.load(str(robot)).description
     np.testing.assert_array_equal(m.dof_armature[6:], np.array(_joints(m, own, "armature")) + 2e-05)
 

@@ -259,7 +259,8 @@ def test_paper_scenario_with_servos_in_mujoco_matches_our_simulator(robot):
     mj, ours = simulate(s.with_overrides(engine="mujoco"), robot), simulate(s, robot)
     assert mj.summary["completed"] and mj.summary["zmp_inside_support"]
     _assert_flat(mj.summary)
-    assert mj.summary["torso_tracking_max_m"] < 0.01  # measured 8.5 mm
+    # measured 10.2 mm with the gearbox's 0.011 N m friction (8.5 mm without): compliance, mm
+    assert mj.summary["torso_tracking_max_m"] < 0.012
     dt = np.linalg.norm(mj.log["torso_pos"] - ours.log["torso_pos"], axis=1)
     assert dt.max() < 0.5e-3  # measured 0.17 mm
     dq = np.abs(mj.log["q"][:, 7:] - ours.log["q"][:, 7:]).max()

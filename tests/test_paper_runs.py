@@ -6,13 +6,20 @@ from __future__ import annotations
 
 import pytest
 
-from recorded_runs import RUNS, assert_reproduces, legacy_scenario, sampled, step_for
+from recorded_runs import (
+    RUNS,
+    assert_reproduces,
+    legacy_robot,
+    legacy_scenario,
+    sampled,
+    step_for,
+)
 from stance.sim import simulate
 
 
 @pytest.mark.parametrize("key", sorted(RUNS))
 def test_run_reproduces_the_recorded_numbers(robot, key):
-    run = simulate(legacy_scenario(key), robot, step=step_for(key))
+    run = simulate(legacy_scenario(key), legacy_robot(robot), step=step_for(key))
     traces = {name: sampled(run.log, name) for name in RUNS[key]["trace"]}
     assert_reproduces(run.summary, traces, sampled(run.log, "t"), RUNS[key])
 

@@ -64,7 +64,7 @@ def test_parameters_from_the_robot_file(p):
     assert (p.margin, p.slope, p.torque_limit) == (1, 32, 1.0)
     assert p.punch == pytest.approx(PUNCH, rel=1e-5)
     assert p.moving_speed == np.inf and p.resolution == pytest.approx(5.1182e-3, rel=1e-4)
-    assert (p.armature, p.friction) == (0.0, 0.0)
+    assert (p.armature, p.friction, p.backlash) == (0.0, 0.011, 0.0)  # the robot file's estimate
 
 
 @pytest.mark.parametrize(
@@ -243,7 +243,8 @@ def test_servos_play_the_paper_trajectory_in_our_simulator(robot):
     run = simulate(load_scenario().with_overrides(actuation="servo"), robot)
     s = run.summary
     assert s["completed"] and s["actuation"] == "servo" and s["zmp_inside_support"]
-    assert 1e-3 < s["torso_tracking_max_m"] < 0.01  # measured 8.4 mm
+    # measured 10.2 mm with the gearbox's 0.011 N m friction (8.4 mm without): compliance, mm
+    assert 1e-3 < s["torso_tracking_max_m"] < 0.012
     assert s["tau_max_nm"] <= TAU_S + LINE * np.abs(run.log["v"][:, 6:]).max()
     assert not [e for e in s["events"] if e["kind"] == "servo saturated"]
     light = load_scenario().with_overrides(

@@ -23,7 +23,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from recorded_runs import RUNS, assert_reproduces, legacy_scenario, sampled, step_for
+from recorded_runs import (
+    RUNS,
+    assert_reproduces,
+    legacy_robot,
+    legacy_scenario,
+    sampled,
+    step_for,
+)
 from stance.model.build import RobotModel
 from stance.model.description import default_robot_path
 from stance.model.export import to_urdf
@@ -92,7 +99,7 @@ def test_the_urdf_robot_is_the_gryma_robot(robot, urdf_bioloid):
 @pytest.mark.parametrize("key", sorted(RUNS))
 def test_urdf_bioloid_reproduces_the_recorded_runs(robot, urdf_bioloid, key):
     s = legacy_scenario(key).with_overrides(robot=urdf_bioloid.description.source)
-    run = simulate(s, urdf_bioloid, step=step_for(key))
+    run = simulate(s, legacy_robot(urdf_bioloid), step=step_for(key))
     assert run.summary["initial_posture"] == "initial.q"
     # joint columns by name: the GRyMA order from the URDF model's
     perm = np.array([urdf_bioloid.joint_names.index(n) for n in robot.joint_names])

@@ -27,10 +27,10 @@ at the output shaft::
 * Moving Speed (non-zero) limits how fast the set-point follows the goal (a profile,
   :func:`advance_setpoint`); 0 means no speed control, as on the servo.
 * The gearbox adds a reflected inertia ``armature`` and a Coulomb ``friction`` to every
-  joint (robot file ``[servo_bus]``, defaults 0: not measured).
-
-* The gear train's play (``backlash``, default 0: not measured) delays the torque after
-  each reversal of the drive (:class:`Backlash`).
+  joint (robot file ``[servo_bus]``; 0 when absent; the Bioloid's friction is an estimate,
+  its armature 0: docs/physics.md, "Gearbox values").
+* The gear train's play (``backlash``, 0 when absent; the Bioloid's 0: not measured)
+  delays the torque after each reversal of the drive (:class:`Backlash`).
 
 Assumptions (not from ROBOTIS): the H-bridge always conducts (inside the margin the
 motor is short-circuited, so the back-EMF still brakes); the compliance law runs at the

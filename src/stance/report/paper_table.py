@@ -65,6 +65,7 @@ def facts(label: str, summary: dict[str, Any], log) -> dict[str, Any]:
         "failure": summary["contacts_first_failure"],
         "violation_mrad": 1e3 * summary["joint_limit_violation_max_rad"],
         "torque_ratio": summary["torque_limit_ratio_max"],
+        "actuation": summary["actuation"],
     }
 
 
@@ -94,7 +95,10 @@ def outcome(f: dict[str, Any]) -> str:
     parts.append(
         f"torso ends at ({e[0]:+.1f}, {e[1]:+.1f}, {e[2]:+.1f}) mm for ({t[0]:+.0f}, {t[1]:+.0f}, 0)"
     )
-    parts.append(f"torques ≤ {f['torque_ratio']:.2f} of stall")
+    # torque actuation: against the servos' speed-torque line (what the QP bounds, the
+    # back-EMF at the joint's speed included); servo actuation: the servos' output over stall
+    limit = "of the servos' speed-torque line" if f["actuation"] == "torque" else "of stall"
+    parts.append(f"torques ≤ {f['torque_ratio']:.2f} {limit}")
     return "; ".join(parts)
 
 
