@@ -22,6 +22,18 @@ build_pid=$!
 .venv/bin/ruff check src tests bench examples
 .venv/bin/ruff format --check src tests bench examples
 .venv/bin/mypy
+# With no test paths given: while the build still runs, the files of tests/before_build.txt
+# (no compiled step, no browser) run on the core it leaves free; the rest after it.
+before=()
+split=1
+for arg in "$@"; do
+  case "$arg" in -*) ;; *) split=0 ;; esac
+done
+if [ "$split" = 1 ]; then
+  mapfile -t before < <(grep -v '^#' tests/before_build.txt | grep -v '^$')
+  echo "test: ${#before[@]} files that need no compiled step, while it builds ..." >&2
+  .venv/bin/python -m pytest -p no:xdist "$@" "${before[@]}"
+fi
 if ! wait "$build_pid"; then
   cat "$build_log" >&2
   rm -f "$build_log"
@@ -46,4 +58,6 @@ if [ "$workers" -gt 1 ]; then
 else
   parallel=(-p no:xdist)
 fi
-.venv/bin/python -m pytest "${parallel[@]}" --durations=15 "$@"
+ignore=()
+for f in "${before[@]}"; do ignore+=(--ignore="$f"); done
+.venv/bin/python -m pytest "${parallel[@]}" --durations=15 "${ignore[@]}" "$@"

@@ -5,6 +5,7 @@ skipped) and only warns elsewhere (stance then runs its Python step)."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -40,3 +41,23 @@ def test_a_failed_build_only_warns_elsewhere(tmp_path, ci):
     res = _build(tmp_path, ci)
     assert res.returncode == 0, res.stderr
     assert "runs on its Python path" in res.stderr
+
+
+def test_the_files_run_before_the_build_are_test_files_of_this_suite():
+    """``tests/before_build.txt`` (what scripts/test.sh runs while the compiled step builds)
+    names existing test files, once each, none that needs the library by fixture or the
+    browser; scripts/test.sh leaves each out of the run after the build."""
+    names = [
+        line.strip()
+        for line in (ROOT / "tests" / "before_build.txt").read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    ]
+    assert names and len(names) == len(set(names))
+    for name in names:
+        path = ROOT / name
+        assert path.is_file() and path.name.startswith("test_") and path.suffix == ".py", name
+        text = path.read_text()
+        assert not re.search(r"def test\w*\([^)]*compiled_library", text), name
+        assert not re.search(r"^(from|import) headless", text, re.M), name  # the browser
+    script = (ROOT / "scripts" / "test.sh").read_text()
+    assert "tests/before_build.txt" in script and '--ignore="$f"' in script
