@@ -113,10 +113,12 @@ def test_simulate_writes_every_output(tmp_path, capsys):
         assert key in summary, key
     assert set(summary["min_leg_singular_value"]) == {"right", "left"}
     lines = (out / "joint_trajectory.csv").read_text().splitlines()
-    # the compliance the goals assume (robot play writes it to the servos), then the header
+    # the compliance the goals assume (robot play writes it to the servos), the rate they
+    # were simulated at (torque actuation: 0, not at a player's rate), then the header
     assert lines[0] == "# servo_bus: compliance_margin = 1, compliance_slope = 32, punch = 32"
-    assert lines[1].split(",")[:3] == ["time", "r_hip_yaw", "r_hip_roll"]
-    assert len(lines[1].split(",")) == 19 and len(lines) == 2 + 201
+    assert lines[1] == "# simulated: goal_rate_hz = 0"
+    assert lines[2].split(",")[:3] == ["time", "r_hip_yaw", "r_hip_roll"]
+    assert len(lines[2].split(",")) == 19 and len(lines) == 3 + 201
     log = np.load(out / "log.npz")
     assert log["q"].shape == (201, 25)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp left

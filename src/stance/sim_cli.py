@@ -14,7 +14,7 @@ import numpy as np
 from stance.argtypes import finite_float, goal_rate, positive_int
 from stance.budgets import MAX_STEPS, check_simulation
 from stance.errors import ScenarioError
-from stance.hardware.trajectory_file import servo_line
+from stance.hardware.trajectory_file import servo_line, simulated_line
 from stance.model.build import RobotModel
 from stance.motions import SCENARIO_FLAGS, check_flags
 from stance.outputs import atomic_folder, check_output_folder
@@ -167,6 +167,16 @@ def joint_trajectory_rows(log, every: int) -> tuple[list[str], np.ndarray]:
     return ["time", *log.meta["joint_names"]], rows
 
 
+def simulated_goal_rate(summary: dict[str, Any]) -> float:
+    """The rate [Hz] the run's servo goals were simulated at, as robot play would send them
+    (the summary's ``servo_goals``); 0 when they were not played at a rate: a new goal
+    every step (``goal_rate = 0``, no servo map) or torque actuation (no goals played)."""
+    info = summary.get("servo_goals")
+    if isinstance(info, dict) and info.get("played") and info.get("rate_hz"):
+        return float(info["rate_hz"])
+    return 0.0
+
+
 def write_run(
     run,
     out: str | Path,
@@ -186,6 +196,7 @@ def write_run(
         with open(tmp / "joint_trajectory.csv", "w") as fh:
             if isinstance(run.log.meta.get("servo_bus"), dict):
                 fh.write(servo_line(run.log.meta["servo_bus"]) + "\n")
+            fh.write(simulated_line(simulated_goal_rate(run.summary)) + "\n")
             fh.write(",".join(header) + "\n")
             for r in rows:
                 fh.write(

@@ -226,3 +226,20 @@ def watch_warning(plan: WatchPlan, full_rate: float) -> str:
         f"fault is found up to {WATCH_READS / each:.2f} s late ({WATCH_READS} reads); every "
         f"servo is read every cycle at up to {full_rate:g} Hz"
     )
+
+
+def simulated_rate_warning(source: str, simulated: float | None, rate: float) -> str | None:
+    """The line that says a play at ``rate`` [Hz] sends goals less often than the file's
+    ``# simulated:`` line says they were simulated at; None when it does not (no line, 0:
+    not simulated at a player's rate, or ``rate`` at least that)."""
+    if not simulated or rate >= simulated:
+        return None
+    ratio = rate / simulated
+    often = "half as often" if ratio == 0.5 else f"{ratio:.2g} times as often"
+    exact = repr(float(rate)).removesuffix(".0")  # a rate that, simulated, plays silently
+    return (
+        f"warning: {source}: its goals were simulated at {simulated:g} Hz; played at {rate:g} "
+        f"Hz they arrive {often} as simulated, so the simulated walk's numbers (falls, ZMP, "
+        f"stumbles) do not hold: re-simulate with --goal-rate {exact}, or lower the bus "
+        "latency / return delay"
+    )

@@ -86,6 +86,9 @@ def play_command(args: argparse.Namespace) -> int:
         check_log_paths(args.log, args.overwrite, (args.trajectory,))
         sched = plan(traj, smap, rate, opt.speed_scale)
         how = "--rate" if args.rate is not None else "estimated for a USB adapter at 1 ms latency"
+        slower = bb.simulated_rate_warning(traj.source, traj.simulated_rate_hz, rate)
+        if slower:
+            print(slower, file=sys.stderr)
         print(f"plan: {len(sched.t)} rows at {rate:g} Hz ({sched.t[-1]:.3f} s; {how})")
         return 0
     return _run(args, smap, desc.servo_safety, traj, opt)

@@ -15,7 +15,8 @@ option validated before the port was opened:
    (the simulator's 1 kHz file down, a sparse keyframe file up). The rows
    are planned, checked again, and every goal tick checked against the servos'
    own angle limits; a start pose farther than ``START_DISTANCE`` from the
-   first row is refused without ``--force``.
+   first row is refused without ``--force``. A rate below the one the file says its goals
+   were simulated at (``# simulated:``) is warned about, not refused.
 3. Ramp: goals = present pose clipped into the limits, Moving Speed = the ramp
    speed, torque on (read back), then a smoothstep to the first row; wait
    until every joint is within ``settle_tolerance`` of it, else stop naming
@@ -150,6 +151,8 @@ class Player:
         self.report.rate, self.report.rate_source = rate, choice.source
         self.report.watch = choice.plan.describe()
         self.report.warnings += choice.warnings
+        slower = bb.simulated_rate_warning(traj.source, traj.simulated_rate_hz, rate)
+        self.report.warnings += [slower] if slower else []
         self.watcher = Watcher(self.bus, smap, self.safety, choice.plan)
         bb.check_play_rows(traj.duration, opt.speed_scale, rate, "--rate")
         sched = plan(traj, smap, rate, opt.speed_scale, asked=opt.rate is not None)

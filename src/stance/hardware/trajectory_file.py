@@ -5,8 +5,10 @@ file (any order), then one row per control step: time [s], joint angles [rad].
 Blank lines and lines starting with ``#`` are ignored, but one: ``# servo_bus:
 compliance_margin = 1, compliance_slope = 16, punch = 32`` (any of the three) says the
 servo settings the file's goals were planned with (a walk's compliance feedforward
-assumes them; ``robot play`` writes them before anything moves). A UTF-8 byte-order mark
-is allowed. Rows are named by their line number in the file (lines end at
+assumes them; ``robot play`` writes them before anything moves), and one more: ``#
+simulated: goal_rate_hz = 38`` says the rate the goals were simulated at (0: not at a
+player's rate, e.g. a goal every step; ``robot play`` warns when it plays slower). A UTF-8
+byte-order mark is allowed. Rows are named by their line number in the file (lines end at
 ``\\n``; the header is line 1 when there are no comments) and fields by their
 column number (1 = time) and name.
 
@@ -53,6 +55,7 @@ class JointTrajectory:
     q: np.ndarray  # (N, n) [rad]
     lines: np.ndarray  # (N,) line number of each row in the file
     servo_bus: dict[str, int] | None = None  # the ``# servo_bus:`` settings, if the file has them
+    simulated_rate_hz: float | None = None  # ``# simulated: goal_rate_hz``; 0: not at a rate
 
     @property
     def rate(self) -> float:
@@ -91,6 +94,37 @@ def _servo_settings(src: str, line_no: int, line: str) -> dict[str, int]:
             raise _fail(src, f"line {line_no}", f"servo_bus: {key} = {value!r}; valid: {valid}")
         out[key] = int(value)
     return out
+
+
+SIMULATED_LINE = "# simulated:"
+SIMULATED_KEY = "goal_rate_hz"
+MAX_SIMULATED_RATE = 100_000  # [Hz] above any bus: one goal packet takes longer than 10 us
+_VALID_SIMULATED = (
+    f"valid: {SIMULATED_KEY} = 0 (goals not simulated at a player's rate) or a rate in "
+    f"[1, {MAX_SIMULATED_RATE}] Hz"
+)
+
+
+def simulated_line(rate_hz: float) -> str:
+    """The comment line that says the rate [Hz] the file's goals were simulated at (0: not
+    at a player's rate), written so that it reads back as the same float."""
+    text = repr(float(rate_hz))
+    return f"{SIMULATED_LINE} {SIMULATED_KEY} = {text.removesuffix('.0')}"
+
+
+def _simulated_rate(src: str, line_no: int, line: str) -> float:
+    """The rate of a ``# simulated:`` line: 0, or a plain number in [1, MAX_SIMULATED_RATE]."""
+    item = line[len(SIMULATED_LINE) :].strip()
+    key, eq, value = (x.strip() for x in item.partition("="))
+    if not eq or key != SIMULATED_KEY:
+        raise _fail(src, f"line {line_no}", f"simulated: {item[:60]!r}; {_VALID_SIMULATED}")
+    ok = len(value) <= MAX_FIELD_CHARS and re.fullmatch(r"\d+(?:\.\d*)?", value)
+    rate = float(value) if ok else -1.0
+    if not (rate == 0 or 1 <= rate <= MAX_SIMULATED_RATE):
+        raise _fail(
+            src, f"line {line_no}", f"simulated: {key} = {value[:60]!r}; {_VALID_SIMULATED}"
+        )
+    return rate
 
 
 def _fail(path: str, where: str, msg: str) -> TrajectoryFileError:
@@ -211,12 +245,18 @@ def load_joint_trajectory(path: str | Path, joint_names: Sequence[str]) -> Joint
     values = array("d")
     lines = array("l")
     servo_bus: dict[str, int] | None = None
+    simulated: float | None = None
     for line_no, raw in enumerate(text.split("\n"), start=1):
         line = raw.strip()
         if line.startswith(SERVO_LINE):
             if servo_bus is not None:
                 raise _fail(src, f"line {line_no}", "a second servo_bus line; valid: one")
             servo_bus = _servo_settings(src, line_no, line)
+            continue
+        if line.startswith(SIMULATED_LINE):
+            if simulated is not None:
+                raise _fail(src, f"line {line_no}", "a second simulated line; valid: one")
+            simulated = _simulated_rate(src, line_no, line)
             continue
         if not line or line.startswith("#"):
             continue
@@ -252,6 +292,7 @@ def load_joint_trajectory(path: str | Path, joint_names: Sequence[str]) -> Joint
         q=data[:, order].copy(),
         lines=np.array(lines),
         servo_bus=servo_bus,
+        simulated_rate_hz=simulated,
     )
 
 
