@@ -216,6 +216,7 @@ class _QPConfig(C.Structure):
         ("torque_limits", P_DBL),
         ("velocity_limits", P_DBL),
         ("damping_step", C.c_double),
+        ("emf", P_DBL),
         ("min_normal_force", C.c_double),
         ("cop_margin", C.c_double),
         ("limit_deceleration", C.c_double),
