@@ -12,6 +12,12 @@ goal: at most 10 x ``mj_step``. The yardstick (the project's guide): TSID 1.10 o
 robot in double support, 87.6 us a tick, 4.85 x ``mj_step``.
 
     .venv/bin/python bench/bench_qp.py [--rounds 7]
+
+``--profile``: where a compiled tick's time goes instead (``CompiledModel.qp_profile``,
+cpp/profile.hpp: each piece the best of 20 batches at one state, averaged over states), on
+20 states of the paper's QP run and on 20 double- and 20 single-support states of a 4-step
+walk (its world references: the CoM and the swinging foot's tasks), with the contacts each
+state has.
 """
 
 from __future__ import annotations
@@ -23,17 +29,65 @@ import mujoco
 import numpy as np
 
 from stance import dynamics as dyn
+from stance.engines.compiled import CompiledEngine
+from stance.fast import _abi
 from stance.fast import library as fast
 from stance.fast.bench import QP_GOAL, compiled_model, mujoco_scene
-from stance.run.setup import make_law, make_setup
+from stance.run.setup import make_controller, make_law, make_setup
 from stance.scenario import load_scenario
 from stance.sim import simulate
+from stance.walk.plan import gait_of
+from stance.walk_cli import walk_duration
+
+
+def _profile_rows(s, label: str, pick) -> None:
+    """Print the mean of qp_profile over the rows ``pick(log)`` of the compiled run of s."""
+    setup = make_setup(s)
+    ref = make_controller(setup, "realized", limit_dt=s.control_dt)
+    engine = CompiledEngine(setup, make_law(setup), ref)
+    cm = engine.model()
+    log = simulate(s, step="compiled").log
+    feet_all = tuple(log.meta["feet"])
+    rows = pick(log)
+    acc: dict[str, list[float]] = {}
+    for k in rows:
+        q, v = log["q"][k], log["v"][k]
+        feet = tuple(f for i, f in enumerate(feet_all) if log["contact_active"][k, i])
+        contacts = dyn.ContactSet.from_state(setup.robot, q, feet, floor_z=s.floor_z)
+        cm.set_contacts(
+            contacts.feet, np.array([_abi._se3_rows(T) for T in engine._targets(contacts)])
+        )
+        for key, x in cm.qp_profile(float(log["t"][k]), q, v, 50).items():
+            acc.setdefault(key, []).append(x)
+    mean = {key: float(np.mean(x)) for key, x in acc.items()}
+    parts = ", ".join(f"{key} {x:.2f}" for key, x in mean.items() if key != "tick")
+    print(f"{label} ({len(rows)} states): tick {mean['tick']:.1f} us; {parts}")
+
+
+def profile() -> None:
+    """The --profile table (see the module docstring)."""
+    paper = load_scenario().with_overrides(law="qp", joint_limits=False)
+    _profile_rows(paper, "paper", lambda log: np.linspace(0, len(log) - 1, 20).astype(int))
+    w = load_scenario("walk").with_overrides(walk_steps=4)
+    w = w.with_overrides(duration=walk_duration(gait_of(w)))
+    for label, single in (("walk, double support", False), ("walk, single support", True)):
+
+        def pick(log, single=single):
+            air = log["contact_active"].min(axis=1) == 0
+            where = np.flatnonzero(air if single else ~air)
+            return where[np.linspace(0, len(where) - 1, 20).astype(int)]
+
+        _profile_rows(w, label, pick)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=7)
+    ap.add_argument("--profile", action="store_true", help="where a compiled tick's time goes")
     a = ap.parse_args()
+    if a.profile:
+        profile()
+        return
     s = load_scenario().with_overrides(law="qp")
     run = simulate(s)
     setup = make_setup(s)

@@ -317,6 +317,7 @@ def declare(lib: C.CDLL) -> None:
         C.POINTER(_Result),
     ]  # fmt: skip
     lib.sf_qp_replay.argtypes = [vp, i, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Result)]
+    lib.sf_qp_profile.argtypes = [vp, d, P_DBL, P_DBL, i, P_DBL]
 
 
 def layout(lib: C.CDLL) -> dict[str, tuple[int, list[tuple[str, int, int]]]]:

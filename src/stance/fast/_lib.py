@@ -45,6 +45,17 @@ from stance.runlog import array_shapes
 
 __all__ = ["CompiledModel", "RunSetup", "log_shapes"]
 _FOOT_KEYS = ("x", "x_ref", "error", "u_x", "u_q")
+# sf_qp_profile's values (cpp/profile.hpp): [us], "iterations" a count
+QP_PROFILE_NAMES = (
+    "tick",
+    "command",
+    "dynamics_terms",
+    "build_and_bounds",
+    "update_and_solve",
+    "iterations",
+    "update",
+    "active_rows",
+)
 
 
 def log_shapes(N: int, nq: int, nv: int, k: int) -> dict[str, tuple[int, ...]]:
@@ -342,6 +353,18 @@ class CompiledModel:
         if st != OK:
             raise kinematics_error(st, res.value)
         return tau
+
+    def qp_profile(self, t: float, q: np.ndarray, v: np.ndarray, reps: int = 200) -> dict:
+        """The QP law's pieces at (t, q, v) on the current contacts, each the best of 20
+        batches of ``reps`` (sf_qp_profile): times [us] and the last solve's iterations."""
+        out = np.zeros(len(QP_PROFILE_NAMES))
+        st = self._lib.sf_qp_profile(self._h, t, _pd(_d(q)), _pd(_d(v)), reps, _pd(out))
+        if st == QP_NOT_CONFIGURED:
+            raise UnsupportedError("compiled step: this model's law is not the QP law")
+        if st != OK:
+            raise kinematics_error(st, 0.0)
+        times = {k: x / 1000 for k, x in zip(QP_PROFILE_NAMES, out, strict=True)}
+        return times | {"iterations": int(out[5])}
 
     def row(
         self,

@@ -432,4 +432,11 @@ int sf_profile(void * h, const double * q, const double * v, const double * tau,
   return sf::profile(*static_cast<Sim *>(h), q, v, tau, reps, out);
 }
 
+// Mean time [ns] of the QP law's pieces at (t, q, v) on the current contacts (8 values):
+// see cpp/profile.hpp. QP_NOT_CONFIGURED for another law.
+int sf_qp_profile(void * h, double t, const double * q, const double * v, int reps, double * out)
+{
+  return sf::qp_profile(*static_cast<Sim *>(h), t, q, v, reps, out);
+}
+
 } // extern "C"

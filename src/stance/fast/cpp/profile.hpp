@@ -1,4 +1,5 @@
-// sf_profile: the time of each piece of a closed-loop step, for docs/performance.md.
+// sf_profile: the time of each piece of a closed-loop step, for docs/performance.md;
+// sf_qp_profile: the QP law's tick, piece by piece (the paper's and a walk's states).
 #pragma once
 
 #include <chrono>
@@ -103,6 +104,56 @@ namespace sf
     {
       return e.status;
     }
+    return OK;
+  }
+
+  // Mean time [ns] over reps of the QP law's pieces at (t, q, v) on the current contacts
+  // (a QP law's model only; 8 values): [0] its tick (the controller's command and the QP),
+  // [1] the command alone, [2] the dynamics' terms, [3] the QP's build and bounds,
+  // [4] proxsuite's update and solve, [5] the iterations of the last solve, [6] proxsuite's
+  // update alone, [7] the count of active rows. Each the best of 20 batches of reps; the
+  // solve is of the same problem each time, from the equality-constrained initial guess
+  // (the settings' default), so it takes a tick's path. CompiledModel.qp_profile,
+  // bench/bench_qp.py --profile.
+  inline int qp_profile(Sim & s, double t, const double * q, const double * v, int reps,
+                        double * out)
+  {
+    if (!s.qp)
+      return QP_NOT_CONFIGURED;
+    typedef std::chrono::steady_clock clk;
+    const Vec qv = Eigen::Map<const Vec>(q, s.nq), vv = Eigen::Map<const Vec>(v, s.nv);
+    auto time = [&](auto && f) { // the best of 20 batches, as profile's
+      double best = std::numeric_limits<double>::infinity();
+      for (int b = 0; b < 20; ++b)
+      {
+        const auto t0 = clk::now();
+        for (int i = 0; i < reps; ++i)
+          f();
+        best = std::min(best, std::chrono::duration<double, std::nano>(clk::now() - t0).count());
+      }
+      return best / reps;
+    };
+    Command cmd;
+    Vec tau(s.nv);
+    QPLaw & qp = *s.qp;
+    try
+    {
+      out[0] = time([&] { s.control(t, qv, vv, cmd, tau); });
+      out[1] = time([&] { s.ctrl.command(t, qv, vv, 0, cmd, false, s.active.data()); });
+    }
+    catch (const KinematicsFailure & e)
+    {
+      return e.status;
+    }
+    out[2] = time([&] { s.dyn.terms(qv, vv); });
+    out[3] = time([&] {
+      qp.build(t, qv, vv, cmd, s.ctrl, s.dyn, s.active, s.load());
+      qp.joint_bounds(qv, vv, s.ctrl.lower, s.ctrl.upper);
+    });
+    out[4] = time([&] { qp.solve(); });
+    out[5] = qp.iterations;
+    out[6] = time([&] { qp.qp->update(qp.Hq, qp.g, qp.A, qp.b, qp.C, qp.l, qp.u, qp.lb, qp.ub); });
+    out[7] = time([&] { qp.active_rows(); });
     return OK;
   }
 } // namespace sf
