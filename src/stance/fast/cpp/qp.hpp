@@ -100,10 +100,15 @@ namespace sf
   struct QPLaw
   {
     typedef proxsuite::proxqp::dense::QP<double> Solver;
+    // proxsuite's dense matrices are row-major: H, A, C passed as they are, not copied
+    typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> RMat;
     QPConfig cfg;
     std::vector<pin::JointIndex> sole_joint; // per foot
     // the last tick: QP min 1/2 x'Hq x + g'x, A x = b, l <= C x <= u, lb <= x <= ub
-    Mat H, Hq, A, C, G, N, P, AJ, Jj, K;
+    Mat H, G, N, P, AJ, Jj, K;
+    RMat Hq, A, C;
+    Eigen::HouseholderQR<Mat> qr;                     // of Jb, kept: no allocation a tick
+    Eigen::HouseholderQR<Eigen::Matrix<double, 12, 6>> qr2; // two feet: fixed sizes
     Mat6x J6h, J6a, Jw;
     std::vector<int> all_cols; // 0 .. nv - 1: a task on every acceleration
     ComTask com;               // a walk's CoM task (world_tasks.hpp)
@@ -167,8 +172,16 @@ namespace sf
         N.resize(m, 0);
         return;
       }
-      const Eigen::HouseholderQR<Mat> qr(dyn.Jc.leftCols<6>());
-      N = (qr.householderQ() * Mat::Identity(m, m)).rightCols(m - 6);
+      // N: the last m - 6 columns of Q, Q applied to them of the identity (the same basis as
+      // the whole Q's columns; fixed sizes for two feet, 1.4 us where the dynamic is 3.3)
+      if (m == 12)
+      {
+        qr2.compute(dyn.Jc.leftCols<6>());
+        N = qr2.householderQ() * Eigen::Matrix<double, 12, 12>::Identity().rightCols<6>();
+        return;
+      }
+      qr.compute(dyn.Jc.leftCols<6>());
+      N = qr.householderQ() * Mat::Identity(m, m).rightCols(m - 6);
     }
 
     // Add sum_i w_i ((J a)_i - target_i)^2 on the columns `cols` of a.
@@ -305,7 +318,7 @@ namespace sf
       wrench_maps(dyn, weighted);
       nz = (int)N.cols();
       const int nx = nv + nz;
-      G.noalias() = P * H.topRows<6>(); // F = G a + N z + f0
+      G.noalias() = P.lazyProduct(H.topRows<6>()); // F = G a + N z + f0 (small: no GEMM)
       f0.noalias() = P * h.head<6>();
       // the cost
       Hq.setZero(nx, nx);
@@ -340,7 +353,7 @@ namespace sf
         const Eigen::Matrix<double, 17, 6> UT =
           cfg.U[i] * to_sole(Mc.translation() - Mf.translation(), Mf.rotation());
         C.block(17 * j, 0, 17, nv).noalias() = UT * G.middleRows<6>(6 * j);
-        C.block(17 * j, nv, 17, nz).noalias() = UT * N.middleRows(6 * j, 6);
+        C.block(17 * j, nv, 17, nz).noalias() = UT.lazyProduct(N.middleRows(6 * j, 6));
         u.segment<17>(17 * j).noalias() = -UT * f0.segment<6>(6 * j);
         u[17 * j] -= cfg.min_normal_force * cfg.weight * alpha[j];
         l.segment<17>(17 * j).setConstant(-inf);
