@@ -49,6 +49,25 @@ def _wait_for_line(p: subprocess.Popen[str], text: str, timeout: float = 60) -> 
     raise AssertionError(f"never saw {text!r}: {lines}")
 
 
+def _wait_for_handlers(p: subprocess.Popen[str], timeout: float = 60) -> None:
+    """Wait until the child catches SIGTERM (the command line's handlers are in: SIGTERM's bit
+    in ``SigCgt`` of /proc/PID/status, Linux). Before that the interpreter is still starting,
+    and a signal there meets Python's defaults, not stance: on a loaded machine a fixed
+    0.1-0.2 s after the start is often that early. Without /proc: 0.2 s."""
+    status = Path(f"/proc/{p.pid}/status")
+    if not status.exists():
+        time.sleep(0.2)
+        return
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        caught = [ln for ln in status.read_text().splitlines() if ln.startswith("SigCgt:")]
+        if caught and int(caught[0].split()[1], 16) >> (signal.SIGTERM - 1) & 1:
+            return
+        assert p.poll() is None, "the command ended before it caught any signal"
+        time.sleep(0.001)
+    raise AssertionError("the command line's signal handlers never came in")
+
+
 def _wait_for_temp(p: subprocess.Popen[str], parent: Path, name: str, timeout: float = 60):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -217,9 +236,10 @@ def test_a_signal_another_thread_takes_while_the_folder_is_made_leaves_nothing(
 
 @pytest.mark.parametrize("delay", [0.1, 0.2, 0.3])
 def test_ctrl_c_while_the_command_line_is_imported_is_one_line(delay, tmp_path):
-    """Ctrl-C in the first half second (the subcommands' modules are being imported, before
-    the command's own handlers): ``stance: interrupted``, exit 130, nothing written. Late
-    for a fast machine's imports, the signal meets the run itself: the same answer."""
+    """Ctrl-C 0.1-0.3 s after the command line's handlers are in (the subcommands' modules
+    are being imported, before the command's own handlers): ``stance: interrupted``, exit
+    130, nothing written. Late for a fast machine's imports, the signal meets the run
+    itself: the same answer."""
     out = tmp_path / "run"
     p = subprocess.Popen(
         [sys.executable, "-m", "stance.cli", "simulate", "--out", str(out)],
@@ -229,6 +249,7 @@ def test_ctrl_c_while_the_command_line_is_imported_is_one_line(delay, tmp_path):
         cwd=tmp_path,
         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # as a terminal's
     )
+    _wait_for_handlers(p)
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
@@ -256,6 +277,7 @@ def test_a_signal_while_the_command_line_is_imported_is_one_line(sig, code, tmp_
         text=True,
         cwd=tmp_path,
     )
+    _wait_for_handlers(p)
     time.sleep(0.2)
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)

@@ -145,19 +145,28 @@ def test_time_phase_and_zmp_margin_are_shown(paper_tab) -> None:
 
 def test_play_pause_speed_and_slider(paper_tab) -> None:
     tab = paper_tab
-    tab.evaluate("stanceView.pause(); stanceView.seek(0)")
     tab.evaluate("document.getElementById('stance-speed').value = '0.25';"
                  "document.getElementById('stance-speed').onchange()")  # fmt: skip
-    # waits on the page's own clock, not on sleeps (issue 22): the playback time is the sum
-    # of the frames' intervals times the speed, so at 0.25x it is at most a quarter of the
-    # page time since the click, however few frames a loaded machine renders
-    clicked = tab.evaluate("document.getElementById('stance-play').click(); performance.now()")
-    tab.wait_for("stanceView.state().t >= 0.1", timeout=60)
-    s, now = tab.evaluate("[stanceView.state(), performance.now()]")
-    assert s["playing"] and s["speed"] == 0.25
-    assert s["t"] <= 0.25 * (now - clicked) / 1000 + 1e-9, (s["t"], now - clicked)
-    tab.evaluate("document.getElementById('stance-play').click()")
-    t_paused = tab.evaluate("stanceView.state().t")
+    for _ in range(3):  # a machine that stalls 3 s between two calls plays the 1 s run out
+        tab.evaluate("stanceView.pause(); stanceView.seek(0)")
+        # waits on the page's own clock, not on sleeps (issue 22): the playback time is the
+        # sum of the frames' intervals times the speed, so at 0.25x it is at most a quarter
+        # of the page time since the click, however few frames a loaded machine renders
+        clicked = tab.evaluate("document.getElementById('stance-play').click(); performance.now()")
+        tab.wait_for("stanceView.state().t >= 0.1", timeout=60)
+        s, now = tab.evaluate("[stanceView.state(), performance.now()]")
+        assert s["speed"] == 0.25
+        assert s["t"] <= 0.25 * (now - clicked) / 1000 + 1e-9, (s["t"], now - clicked)
+        # the state before and after the pause click in one script: no frame between them
+        before, t_paused = tab.evaluate(
+            "(() => { const a = stanceView.state();"
+            " document.getElementById('stance-play').click(); return [a, stanceView.state().t] })()"
+        )
+        if before["playing"] and before["t"] < 1.0:
+            break
+    else:
+        pytest.fail("the playback had reached its end before each of three pause clicks")
+    assert t_paused == before["t"]
     for _ in range(5):  # ten frames rendered while paused: the clock stands still
         tab.evaluate("stanceView.rendered()")
     assert tab.evaluate("stanceView.state()") == {**s, "t": t_paused, "playing": False}
