@@ -98,7 +98,7 @@ def test_short_bench_has_the_inverse_dynamics_and_lift_foot_rows(compiled_librar
 
 def test_short_bench_has_the_qp_rows(compiled_library, short_json):
     """The QP law a tick, compiled and Python, on the same states in the same rounds as
-    mj_step, beside issue 12's goal of 10 x; the compiled loop under the QP law; and the
+    mj_step, beside issue 26's goal of 3 x; the compiled loop under the QP law; and the
     QP run agrees with Python."""
     _, r = short_json
     rounds = {k: np.array(v) for k, v in r["rounds_us"].items()}
@@ -116,8 +116,8 @@ def test_short_bench_has_the_qp_rows(compiled_library, short_json):
     ):
         ratio = np.median(rounds[key] / rounds["mujoco_step"])
         assert r[ratio_key] == pytest.approx(ratio, rel=1e-12), ratio_key
-    assert r["qp_law_goal_ratio"] == 10.0
-    assert r["qp_law_goal_met"] == (r["ratio_qp_law_vs_mujoco"] <= 10.0)
+    assert r["qp_law_goal_ratio"] == 3.0  # issue 26's
+    assert r["qp_law_goal_met"] == (r["ratio_qp_law_vs_mujoco"] <= 3.0)
     ag = r["agreement_qp"]
     assert ag["agree"] and ag["events_equal"] and ag["max_abs_diff"] <= 1e-10
 

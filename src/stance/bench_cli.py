@@ -1,8 +1,11 @@
-"""``stance bench [--json] [--short] [--profile]``: our step against MuJoCo and Pinocchio.
+"""``stance bench [--json] [--short] [--profile] [--walk [--walk-steps N]]``: our step
+against MuJoCo and Pinocchio, and with ``--walk`` the walk's simulated seconds per wall
+second in each engine beside bare ``mj_step``.
 
-See :mod:`stance.fast.bench` for what is measured. The exit code says whether the
-compiled step agrees with the Python one (1e-10 on the paper's scenario), never whether
-it is fast: timing does not fail a run.
+See :mod:`stance.fast.bench` and :mod:`stance.walk.bench` for what is measured. The exit
+code says whether the compiled step agrees with the Python one (1e-10 on the paper's
+scenario, and on the benchmarked walk with ``--walk``), never whether it is fast: timing does
+not fail a run.
 """
 
 from __future__ import annotations
@@ -87,6 +90,28 @@ def print_report(r: dict[str, Any]) -> None:
     for key, val in (r.get("cold_start") or {}).items():
         shown = "   failed" if val is None else f"{val:9.2f} s"
         print(f"  cold start {key:<36} {shown}")
+    if "walk_steps" in r:
+        print(f"  the walk, {r['walk_steps']} footsteps, simulated s per wall s:")
+        for name, label in (
+            ("stance", "our engine, QP torques"),
+            ("stance_python", "our engine, QP torques, Python loop"),
+            ("mujoco_servo", "MuJoCo, servos at the player's rate"),
+            ("bare_mujoco", "bare mj_step, same scene"),
+        ):
+            run = r["walk"][name]
+            step = f" [{run['step']}]" if "step" in run else ""
+            fell = " (fell)" if run.get("fell") else ""
+            print(f"    {label + step:<52} {run['sim_s_per_wall_s']:8.3f}{fell}")
+        par = r["walk_parity"]
+        if par["agree"] is None:
+            print(f"  compiled vs Python (walk): not run: {par['reason']}")
+        else:
+            verdict = "agree" if par["agree"] else "DISAGREE"
+            print(
+                f"  compiled vs Python (the walk): max |diff| "
+                f"{par['max_abs_diff']:.2e} ({par['worst_array']}; tolerance "
+                f"{par['tolerance']:.0e}), events equal {par['events_equal']}: {verdict}"
+            )
     prof = r.get("profile")
     if prof:
         print("  compiled step profile [us]: " + ", ".join(f"{k} {v}" for k, v in prof.items()))
@@ -104,12 +129,21 @@ def _bench(args: argparse.Namespace) -> int:
     r = run(short=args.short, robot_file=args.robot)
     if args.profile and available() and args.robot is None:
         r["profile"] = profile()
+    if args.walk:
+        from stance.walk.bench import walk_keys
+
+        say = None if args.json else print
+        if say is not None:
+            print(f"stance bench: the walk ({args.walk_steps} footsteps) in each engine ...")
+        r |= walk_keys(args.walk_steps, say=say)
     if args.json:
         print(json.dumps(r, indent=2))
     else:
         print_report(r)
     keys = ("agreement", "agreement_id", "agreement_qp")
     agree = [r[key]["agree"] for key in keys if r.get(key)]
+    if args.walk and r["walk_parity"]["agree"] is not None:
+        agree.append(r["walk_parity"]["agree"])
     return 0 if all(agree) else 1
 
 
@@ -130,4 +164,27 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="FILE",
         help="another robot file (GRyMA or URDF): the paper's scenario from its own posture",
     )
+    p.add_argument(
+        "--walk",
+        action="store_true",
+        help="add the walk in each engine (simulated s per wall s, beside bare mj_step) and "
+        "the compiled walk's agreement with the Python loop (minutes)",
+    )
+    p.add_argument(
+        "--walk-steps",
+        type=_steps,
+        default=20,
+        metavar="N",
+        help="footsteps of the benchmarked walk (default 20; at least 2)",
+    )
     p.set_defaults(func=_bench)
+
+
+def _steps(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 2:
+        raise argparse.ArgumentTypeError(f"{text!r}: a whole number of footsteps, 2 or more")
+    return n

@@ -20,7 +20,8 @@ and ``ratio_vs_mujoco`` = a / c, ``ratio_dynamics_vs_pinocchio`` = b / d,
 ``ratio_id_vs_mujoco`` and ``ratio_lift_vs_mujoco`` likewise against (c), and
 ``ratio_qp_law_vs_mujoco``: the QP law a control tick (compiled: cpp/qp.hpp on proxsuite's
 C++ solver, all ticks in one call) on 100 states of the paper's run under the QP law
-against (c), beside issue 12's goal of 10 x (``qp_law_goal_ratio``, ``qp_law_goal_met``);
+against (c), beside issue 26's goal of 3 x (issue 12's was 10; ``qp_law_goal_ratio``,
+``qp_law_goal_met``);
 ``ratio_python_qp_law_vs_mujoco`` the Python law (stance.control.qp, proxsuite's Python
 binding) on the same states, and ``ratio_qp_step_vs_mujoco`` the whole compiled closed-loop
 step under the QP law (two QPs a tick: the law and its plan, the joint reference). All are
@@ -336,7 +337,7 @@ _KEYS = (
 )
 
 
-QP_GOAL = 10.0  # issue 12's stated goal for the QP law a tick, x mj_step
+QP_GOAL = 3.0  # issue 26's goal for the QP law a tick, x mj_step (issue 12's was 10)
 
 
 def _ratio(R: dict[str, list[float]], a: str, b: str) -> float | None:
