@@ -261,6 +261,22 @@ class MujocoEngine:
         self.base_body = int(self.model.jnt_bodyid[0])  # the free joint's body: the base
         self._warnings = _Warnings()
         self._warnings.__enter__()
+        self._c: Any = None  # the compiled substeps (use_compiled_step), None: Python's
+
+    def use_compiled_step(self) -> bool:
+        """Take each step's substeps and floor wrenches in one C call
+        (:class:`stance.fast.mujoco_step.MujocoStep`) where the library is built; True if so.
+        The same operations in the same order as the Python step, which stays the
+        reference (``--step python``)."""
+        from stance.fast import mujoco_step
+
+        if mujoco_step.unavailable_reason() is not None:
+            return False
+        foot_of = _foot_of(self.scene, list(self.feet))
+        self._c = mujoco_step.MujocoStep(self.model, self.data, self.scene.floor, foot_of,
+                                         len(self.feet), self.s.mj_substeps,
+                                         self.s.mj_wrench == "mean")  # fmt: skip
+        return True
 
     @classmethod
     def from_setup(cls, setup) -> MujocoEngine:
@@ -359,28 +375,18 @@ class MujocoEngine:
         return None
 
     def step(self, tau: np.ndarray) -> StepOutput:
-        m, d, robot = self.model, self.data, self.robot
+        m, d = self.model, self.data
         q, v = self.state()
         d.qfrc_applied[:] = to_mj_forces(self.desc, tau)
+        if self._c is not None:
+            return self._step_compiled(q, v)
         mujoco.mj_step(m, d)
         failure = _check(d, self._warnings.messages)
         if failure is not None:
             raise StepFailed(failure)
         W, n_sole, n_other = floor_wrenches(self.scene, d, list(self.feet), self._points(q))
-        self.max_sole_contacts = max(self.max_sole_contacts, n_sole)
         a = a_from_mj_qacc(self.desc, q, v, d.qacc)
-        k = len(self.feet)
-        ec, vc = np.full(6 * k, np.nan), np.full(6 * k, np.nan)
-        if self.contacts is not None:
-            ct = dyn.contact_terms(robot, q, v, self.contacts)
-            for i, f in enumerate(self.contacts.feet):
-                j = self.feet.index(f)
-                ec[6 * j : 6 * j + 6] = ct.ec[6 * i : 6 * i + 6]
-                vc[6 * j : 6 * j + 6] = ct.vc[6 * i : 6 * i + 6]
-        limits = _limits_active(self.scene, d, self.joint_of, robot.n_joints)
-        halt = None
-        if n_other:
-            halt = ("fall", "a part other than a sole touches the floor (fell)")
+        limits = _limits_active(self.scene, d, self.joint_of, self.robot.n_joints)
         if self.s.mj_wrench == "mean":  # the floor's impulse over the step, per second
             pts = self._points(q)
             for _ in range(self.s.mj_substeps - 1):
@@ -390,13 +396,47 @@ class MujocoEngine:
         else:
             for _ in range(self.s.mj_substeps - 1):
                 mujoco.mj_step(m, d)
+        return self._output(q, v, a, W, n_sole, n_other, limits)
+
+    def _step_compiled(self, q: np.ndarray, v: np.ndarray) -> StepOutput:
+        """:meth:`step`'s MuJoCo side in one C call (see :meth:`use_compiled_step`)."""
+        c = self._c
+        if c(self._points(q)) != 0:
+            raise StepFailed(_check(self.data, self._warnings.messages) or "MuJoCo: failed")
+        limits = np.zeros(self.robot.n_joints, dtype=bool)
+        for jid in np.flatnonzero(c.limited):
+            limits[self.joint_of[int(jid)]] = True
+        a = a_from_mj_qacc(self.desc, q, v, c.qacc)
+        n_sole, n_other = (int(x) for x in c.counts)
+        return self._output(q, v, a, c.W.copy(), n_sole, n_other, limits)
+
+    def _output(self, q, v, a, W, n_sole: int, n_other: int, limits) -> StepOutput:
+        """The step's StepOutput: the contact errors against the schedule's placements, a
+        fall where a part other than a sole touched the floor."""
+        robot = self.robot
+        self.max_sole_contacts = max(self.max_sole_contacts, n_sole)
+        k = len(self.feet)
+        ec, vc = np.full(6 * k, np.nan), np.full(6 * k, np.nan)
+        if self.contacts is not None:
+            ct = dyn.contact_terms(robot, q, v, self.contacts)
+            for i, f in enumerate(self.contacts.feet):
+                j = self.feet.index(f)
+                ec[6 * j : 6 * j + 6] = ct.ec[6 * i : 6 * i + 6]
+                vc[6 * j : 6 * j + 6] = ct.vc[6 * i : 6 * i + 6]
+        halt = None
+        if n_other:
+            halt = ("fall", "a part other than a sole touches the floor (fell)")
         return StepOutput(a, W, ec, vc, limits, halt, {"sole_contacts": n_sole})
 
     def settings(self) -> dict[str, Any]:
         return settings(self.s, self.scene)
 
     def summary_items(self) -> dict[str, Any]:
-        return {"mujoco": self.settings(), "sole_contacts_max": self.max_sole_contacts}
+        return {
+            "mujoco": self.settings(),
+            "sole_contacts_max": self.max_sole_contacts,
+            "mujoco_substeps": "compiled" if self._c is not None else "python",
+        }
 
 
 def _check(d: mujoco.MjData, warnings: list[str]) -> str | None:

@@ -1,6 +1,8 @@
 """Build the compiled step: one g++ call on ``stance_fast.cpp`` against the headers that the
 ``pin`` (Pinocchio, boost), ``proxsuite`` and ``cmeel-eigen`` wheels ship under
-``site-packages/cmeel.prefix``.
+``site-packages/cmeel.prefix``, and linked against the ``mujoco`` wheel's own libmujoco (its
+headers and library, found where the package is; the MuJoCo engine's substeps,
+cpp/mujoco_step.hpp), with that folder as its run path.
 
 The library goes to ``src/stance/fast/build/`` (ignored by git), or to
 ``$STANCE_FAST_DIR``; its file name carries a tag hashed from the source, the flags
@@ -74,6 +76,20 @@ def _pinocchio_version() -> str:
     return _version("pin")
 
 
+def mujoco_dirs() -> tuple[Path, Path] | None:
+    """(the mujoco wheel's include folder, its libmujoco shared library), if found."""
+    import importlib.util
+
+    spec = importlib.util.find_spec("mujoco")
+    if spec is None or spec.origin is None:
+        return None
+    pkg = Path(spec.origin).parent
+    libs = sorted(pkg.glob("libmujoco.so*")) + sorted(pkg.glob("libmujoco*.dylib"))
+    if not (pkg / "include" / "mujoco" / "mujoco.h").is_file() or not libs:
+        return None
+    return pkg / "include", libs[0]
+
+
 def cmeel_include() -> Path | None:
     """``site-packages/cmeel.prefix/include`` holding pinocchio/, boost/ and eigen3/, if any."""
     for key in ("platlib", "purelib"):
@@ -134,14 +150,15 @@ def _jobs() -> int:
 
 
 def tag() -> str:
-    """Hash of the sources, the flags, the Pinocchio and proxsuite versions (their headers
-    are compiled in) and, for a native build, the CPU's flags (12 hex digits)."""
+    """Hash of the sources, the flags, the Pinocchio, proxsuite and MuJoCo versions (their
+    headers are compiled in, libmujoco linked) and, for a native build, the CPU's flags (12 hex digits)."""
     h = hashlib.sha256()
     for p in (SOURCE, *HEADERS):
         h.update(p.read_bytes())
     h.update(" ".join(flags()).encode())
     h.update(_pinocchio_version().encode())
     h.update(_version("proxsuite").encode())
+    h.update(_version("mujoco").encode())
     if native():
         h.update(_cpu_flags().encode())
     return h.hexdigest()[:12]
@@ -177,8 +194,16 @@ def command(out: Path) -> list[str]:
             f"proxsuite's headers not found under {inc}; valid: pip install proxsuite "
             "(its wheel ships them, for the compiled QP law)"
         )
+    mj = mujoco_dirs()
+    if mj is None:
+        raise BuildError(
+            "MuJoCo's headers or libmujoco not found in the mujoco package; valid: pip "
+            "install mujoco (its wheel ships both, for the MuJoCo engine's compiled substeps)"
+        )
+    mj_inc, mj_lib = mj
     base = [f for f in flags() if not f.startswith("-flto")] + list(_lto(_jobs()))
-    return [cxx, *base, f"-I{inc}", f"-I{inc / 'eigen3'}", str(SOURCE), "-o", str(out)]
+    return [cxx, *base, f"-I{inc}", f"-I{inc / 'eigen3'}", f"-I{mj_inc}", str(SOURCE),
+            str(mj_lib), f"-Wl,-rpath,{mj_lib.parent}", "-o", str(out)]  # fmt: skip
 
 
 def build(force: bool = False, verbose: bool = False) -> BuildResult:

@@ -14,6 +14,8 @@
 //   cpp/support.hpp     ZMP, convex hull, signed margin
 //   cpp/loop.hpp        the loop: contact schedule, law, step, log row, joint reference
 //   cpp/layout.hpp      the ABI's struct layout, checked against ctypes by a test
+//   cpp/mujoco_step.hpp MuJoCo's substeps and floor wrenches on the binding's own
+//                       mjModel / mjData (stance.engines.mujoco, libmujoco of the wheel)
 //   this file           the C functions (ctypes: stance/fast/_abi.py, _lib.py)
 //
 // Conventions are the Python code's (see stance.dynamics): Pinocchio q (quaternion
@@ -30,6 +32,7 @@
 #include "cpp/api.h"
 #include "cpp/layout.hpp"
 #include "cpp/loop.hpp"
+#include "cpp/mujoco_step.hpp"
 #include "cpp/profile.hpp"
 
 using sf::Sim;
@@ -430,6 +433,17 @@ int sf_profile(void * h, const double * q, const double * v, const double * tau,
                double * out)
 {
   return sf::profile(*static_cast<Sim *>(h), q, v, tau, reps, out);
+}
+
+// One log step of stance.engines.mujoco.MujocoEngine on MuJoCo's own model and data (the
+// Python binding's, by address) after qfrc_applied is set: see cpp/mujoco_step.hpp.
+// 0, or 1 when the first substep failed (the state is then the failed substep's).
+int sf_mujoco_step(const void * m, void * d, int substeps, int mean, int floor,
+                   const int * foot_of, const double * points, int k, double * W, int * counts,
+                   double * qacc, int * limited)
+{
+  return sf::mujoco_step(static_cast<const mjModel *>(m), static_cast<mjData *>(d), substeps,
+                         mean, floor, foot_of, points, k, W, counts, qacc, limited);
 }
 
 } // extern "C"

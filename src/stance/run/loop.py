@@ -67,7 +67,8 @@ def in_ci() -> bool:
 def choose_engine(setup: Setup, law: Law, step: str, fused_ok: bool = True) -> Engine:
     """The engine for ``setup``: its scenario's, compiled where ``step`` asks for it (or, for
     ``auto``, where it applies and is built; in CI an ``auto`` that applies but cannot run
-    is an error)."""
+    is an error). MuJoCo in the step-by-step loop takes its substeps in one C call where
+    the library is built, unless ``step`` is 'python' (the summary's ``mujoco_substeps``)."""
     if step not in STEPS:
         raise ValueError(f"step {step!r}; valid: {', '.join(STEPS)}")
     s = setup.scenario
@@ -87,7 +88,10 @@ def choose_engine(setup: Setup, law: Law, step: str, fused_ok: bool = True) -> E
         from stance.fast._abi import UnsupportedError
 
         raise UnsupportedError(f"compiled step: {reason}")
-    return ENGINES[s.engine].from_setup(setup)
+    engine = ENGINES[s.engine].from_setup(setup)
+    if isinstance(engine, MujocoEngine):  # its substeps in one C call, where built
+        engine.use_compiled_step()
+    return engine
 
 
 def simulate(
