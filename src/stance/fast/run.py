@@ -41,6 +41,20 @@ def unsupported(setup) -> str | None:
             return f"{name} {value!r} is not compiled; valid: {valid!r} (use the Python path)"
     if any(s.push_impulse):
         return "a push on the torso ([push]) is not compiled"
+    return _plan_unsupported(setup)
+
+
+def law_unsupported(setup) -> str | None:
+    """Why the compiled law alone (:class:`stance.fast.law.CompiledLaw`, in another engine's
+    step-by-step loop) cannot run this setup's law (one line), None when it can."""
+    s = setup.scenario
+    if s.law not in LAWS:
+        return f"law {s.law!r} is not compiled; valid: {', '.join(LAWS)} (use the Python path)"
+    return _plan_unsupported(setup)
+
+
+def _plan_unsupported(setup) -> str | None:
+    s = setup.scenario
     if setup.plan.references is not None and s.law != "qp":
         return f"a plan with world references (a walk's) under law {s.law!r} is not compiled"
     trajectories = [setup.plan.torso, *setup.plan.feet.values()]
@@ -109,10 +123,11 @@ def _profiles(ctrl, feet: tuple[str, ...]) -> dict:
     }
 
 
-def make_run_setup(setup, law, reference) -> RunSetup:
+def make_run_setup(setup, law, reference, law_only: bool = False) -> RunSetup:
     """The RunSetup of a setup, its law (PaperLaw or InverseDynamicsLaw) and its joint
-    reference's controller (transfer 'realized', with its limit step)."""
-    reason = unsupported(setup)
+    reference's controller (transfer 'realized', with its limit step); ``law_only``: for
+    the law alone in another engine's loop (:func:`law_unsupported`)."""
+    reason = law_unsupported(setup) if law_only else unsupported(setup)
     if reason is not None:
         raise UnsupportedError(f"compiled step: {reason}")
     s, robot, q0 = setup.scenario, setup.robot, setup.q0

@@ -94,6 +94,21 @@ def choose_engine(setup: Setup, law: Law, step: str, fused_ok: bool = True) -> E
     return engine
 
 
+def choose_law(setup: Setup, law: Law, engine: Engine, step: str) -> Law:
+    """The law the step-by-step loop calls: for MuJoCo in torque actuation the library's
+    (:class:`stance.fast.law.CompiledLaw`, one C call a tick) where it is built and
+    compiles this law, unless ``step`` is 'python'; else ``law`` (the summary's
+    ``law_step`` says which)."""
+    s = setup.scenario
+    if step == "python" or not isinstance(engine, MujocoEngine) or s.actuation != "torque":
+        return law
+    from stance.fast.law import CompiledLaw, unavailable_reason
+
+    if unavailable_reason(setup) is not None:
+        return law
+    return CompiledLaw(setup, law, make_controller(setup, "realized", limit_dt=s.control_dt))
+
+
 def simulate(
     s: Scenario,
     robot: RobotModel | None = None,
@@ -111,6 +126,7 @@ def simulate(
     setup = make_setup(s, robot)
     law = make_law(setup)
     engine = choose_engine(setup, law, step, fused_ok=on_step is None)
+    law = choose_law(setup, law, engine, step)
     try:
         return closed_loop(setup, engine, law, progress, on_step, wall0)
     finally:
@@ -199,6 +215,7 @@ def closed_loop(
         if k % every == 0:
             rec.record_tick(k, ref.advance(t, contacts.feet))
     extra: dict[str, Any] = {"settle": settle} if settle else {}
+    extra["law_step"] = "compiled" if getattr(law, "compiled", False) else "python"
     if stream_info is not None:
         extra["servo_goals"] = stream_info
     return finish(setup, rec, k_last + 1, ending, wall0, "python", engine, extra, act)
