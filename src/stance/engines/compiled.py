@@ -41,7 +41,7 @@ class CompiledEngine:
         """``setup``: a :class:`stance.run.setup.Setup`; ``law``: its law (PaperLaw,
         InverseDynamicsLaw or QPLaw); ``reference``: the joint reference's controller
         (transfer 'realized', with its limit step; under the QP law the reference is the
-        QP's own plan, made in the library)."""
+        law's own solve integrated, made in the library: SolvedReference)."""
         self.setup, self.law, self.reference = setup, law, reference
         self.dt = setup.scenario.dt
         self._model: _lib.CompiledModel | None = None

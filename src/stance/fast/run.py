@@ -6,7 +6,7 @@ Compiled: our engine (feet welded by the contact schedule, touch-down impacts, j
 at the robot file's limits as :mod:`stance.joint_limits` holds them), torque actuation, the
 paper's law (eq. 12), the inverse-dynamics law (with the plan's load shares and the damping
 feedforward) and the QP law (its settings as :class:`~stance.fast.setup.QPSetup`,
-:func:`make_qp_setup`; its joint reference its own plan), any plan made of eq. (5)
+:func:`make_qp_setup`; its joint reference its own solve integrated, one QP a tick), any plan made of eq. (5)
 profiles (time-shifted, per axis) for the torso and for each foot, any contact schedule,
 legs of six joints; under the QP law, a walk's world references (``Plan.references``: the
 controller's foot references, the QP's CoM and world swing-foot tasks), sampled where the
@@ -24,7 +24,6 @@ from stance.fast import _abi
 from stance.fast._abi import KINDS, LAWS, OBJECTIVES, UnsupportedError, _se3_rows
 from stance.fast.setup import QPSetup, RunSetup
 from stance.fast.walk import reference_tables
-from stance.run.setup import plan_feedforward
 from stance.zmp import sole_corners_world
 
 SUPPORTED = {"engine": "stance", "actuation": "torque"}
@@ -139,7 +138,6 @@ def make_run_setup(setup, law, reference) -> RunSetup:
     walk: dict = {}
     if refs is not None:
         walk = reference_tables(setup, initial, steps, phase_of)
-        walk["plan_presolve"] = int(plan_feedforward(setup)[0] is not None)
     return RunSetup(
         feet=feet,
         target=np.array([_se3_rows(T) for T in placed.targets]),

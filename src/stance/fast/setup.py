@@ -97,7 +97,6 @@ class RunSetup:
     ref_rel: np.ndarray = field(default_factory=lambda: _none(0, 2, 18))  # (R, k, 18)
     ref_world: np.ndarray = field(default_factory=lambda: _none(0, 2, 12))  # (R, k, 12)
     ref_com: np.ndarray = field(default_factory=lambda: _none(0, 9))  # (R, 9)
-    plan_presolve: int = 0  # 1: the QP's plan solves its first tick twice (the feedforward's)
 
     @property
     def initial_active(self) -> np.ndarray:

@@ -9,14 +9,12 @@ swinging foot's contact frame in the world and the CoM (the QP law's tasks). The
 reads row ``s`` where the Python calls the references: the same numbers, so the compiled
 law is the Python's to rounding. The log's ``torso_ref`` (every row) is made here too.
 
-The joint reference under the QP law is its own plan (the second QP, in the library). A
-walk's plan carries the servos' feedforward (:func:`stance.run.setup.plan_feedforward`):
-:func:`servo_goals` makes the log's ``servo_goal`` from what the library logged of the
-plan (its torques and rates at each tick) as :class:`stance.run.reference.PlannedReference`
-and :class:`~stance.run.reference.ReplayedReference` make them. The Python plans the whole
-run before it starts; the library plans as it runs, so on a run that stops early the
-goals of its last ticks (half the smoothing's width) and ``goal_speed_loaded_ratio_max``
-are from a shorter plan.
+The joint reference under the QP law is the law's own solve at each tick, integrated one
+control period (:class:`stance.run.reference.SolvedReference`: one QP a tick). A walk's
+reference carries the servos' feedforward (:func:`stance.run.setup.plan_feedforward`):
+:func:`servo_goals` makes the log's ``servo_goal`` from what the library logged at each
+tick (the law's torques and the robot's rates) with
+:func:`stance.run.goal_stream.solved_goals`, as the Python loop makes it after its run.
 """
 
 from __future__ import annotations
@@ -72,10 +70,9 @@ def torso_ref(setup, rows: int) -> np.ndarray:
 
 def servo_goals(setup, A: dict[str, np.ndarray], rows: int) -> tuple[np.ndarray, Any] | None:
     """(the log's ``servo_goal`` (rows, n), what the summary says of the goals or None) of a
-    QP plan with the servos' feedforward, from the library's log ``A`` (see the module
-    docstring); None where the plan has none (``servo_goal`` is then ``joint_ref``)."""
-    from stance.run.goal_stream import goal_play, goals_info
-    from stance.run.reference import played_goals
+    QP reference with the servos' feedforward, from the library's log ``A`` (see the module
+    docstring); None where it has none (``servo_goal`` is then ``joint_ref``)."""
+    from stance.run.goal_stream import solved_goals, tick_rows
     from stance.run.setup import plan_feedforward
 
     s, robot = setup.scenario, setup.robot
@@ -83,22 +80,10 @@ def servo_goals(setup, A: dict[str, np.ndarray], rows: int) -> tuple[np.ndarray,
     if s.law != "qp" or params is None:
         return None
     every = int(round(s.control_dt / s.dt))
-    # goals row i: after i ticks of the plan, logged (joint_ref) from row i * every; the
-    # run's last row holds the last the run reached
-    have = -(-(rows - 1) // every)
-    rows_of = np.minimum(np.arange(have + 1) * every, rows - 1)
+    rows_of = tick_rows(rows, every)
     joints = A["joint_ref"][rows_of]
-    tau, v = A["plan_tau"][: have + 1], A["plan_v"][: have + 1]
-    offset = np.empty_like(joints)
-    offset[0] = goal_offset(tau[0], params)
-    offset[1:] = goal_offset(tau[1:] + (0.0 if emf is None else emf) * v[1:], params)
+    m = len(rows_of)
+    tau, v = A["plan_tau"][:m], A["plan_v"][:m]
+    offset = goal_offset(tau + (0.0 if emf is None else emf) * v, params)
     goals = np.clip(joints + offset, robot.lower, robot.upper)
-    info = None
-    desc = robot.description
-    if s.goal_rate != 0 and getattr(desc, "servos", None):  # replayed (goal_stream)
-        timing, smooth, limit = goal_play(setup)
-        dt = every * s.dt
-        goals = played_goals(robot, joints, goals, dt, smooth, limit)
-        info = goals_info(desc, timing, smooth, goals, dt) | {"played": False}
-    tick = -(-np.arange(rows) // every)  # the goals the loop holds at row k
-    return goals[tick], info
+    return solved_goals(setup, joints, goals, rows)

@@ -36,7 +36,7 @@ from stance.hardware import protocol as p
 from stance.hardware.schedule import Schedule, plan
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.trajectory_file import JointTrajectory
-from stance.run.reference import PlannedReference, ReplayedReference
+from stance.run.reference import PlannedReference, ReplayedReference, played_goals
 
 LOADED_SHARE = 0.995  # the goals' rate bound: this x robot play's loaded speed (the file
 # is written with 8 decimals and resampled linearly; a rate at the limit itself would be
@@ -152,12 +152,14 @@ def servo_goals(setup, ref, n_steps: int, every: int):
     """(the servos' goal stream or None, the reference to use, what the summary says or
     None) for a run of ``n_steps`` steps with a controller tick every ``every``.
 
-    A QP plan with the servos' feedforward is run ahead (:class:`ReplayedReference`) with
-    the feedforward smoothed over two periods of the play rate, at least ``[control]
+    A QP plan with the servos' feedforward (servo actuation: :class:`PlannedReference`) is
+    run ahead (:class:`ReplayedReference`) with the feedforward smoothed over two periods of the play rate, at least ``[control]
     servo_feedforward_smoothing`` (50 ms: at 75 Hz, two periods, 27 ms, leave the knee's
     drive at 94 % of stall for 40 ms at touch-downs, which robot play's load watch stops); in servo actuation its
     goals are then played at that rate (:class:`GoalStream`), unless ``goal_rate = 0`` or
-    the robot file maps no joint to a servo (then a new goal every step, said so)."""
+    the robot file maps no joint to a servo (then a new goal every step, said so). In torque
+    actuation the QP's reference is its solve on the robot (:class:`SolvedReference`): it
+    cannot be run ahead, and :func:`solved_goals` makes its goals after the run."""
     s = setup.scenario
     desc = setup.robot.description
     servos = s.actuation == "servo"
@@ -180,3 +182,31 @@ def servo_goals(setup, ref, n_steps: int, every: int):
     t, goals = replayed.file(s.duration)
     stream = GoalStream(desc, t, goals, timing)
     return stream, replayed, info | {"played": True, "rows": stream.rows_sent}
+
+
+def tick_rows(rows: int, every: int) -> np.ndarray:
+    """The log's rows (K,) that hold the joint reference after 0, 1, ... ticks, in a run of
+    ``rows`` rows with a tick every ``every`` steps: row ``i every`` (the tick at that row
+    advances after it is logged), the last row for the last tick the run reached."""
+    have = -(-(rows - 1) // every)
+    return np.minimum(np.arange(have + 1) * every, rows - 1)
+
+
+def solved_goals(setup, joints: np.ndarray, goals: np.ndarray, rows: int):
+    """(the log's ``servo_goal`` (rows, n), what the summary says of the goals or None) of a
+    reference made as the run goes (:class:`stance.run.reference.SolvedReference`; the
+    compiled loop's, :func:`stance.fast.walk.servo_goals`), from its joints (K, n) and goals
+    (K, n) [rad] (the feedforward included) after 0, 1, ... ticks (:func:`tick_rows`): as
+    :func:`servo_goals` would hold them run ahead, the feedforward smoothed and the rate
+    limited where the robot file maps joints to servos and ``goal_rate != 0`` (not played:
+    torque actuation), else as they are."""
+    s, robot, desc = setup.scenario, setup.robot, setup.robot.description
+    every = int(round(s.control_dt / s.dt))
+    info = None
+    if s.goal_rate != 0 and getattr(desc, "servos", None):
+        timing, smooth, limit = goal_play(setup)
+        dt = every * s.dt
+        goals = played_goals(robot, joints, goals, dt, smooth, limit)
+        info = goals_info(desc, timing, smooth, goals, dt) | {"played": False}
+    tick = -(-np.arange(rows) // every)  # the goals the loop holds at row k
+    return goals[tick], info

@@ -10,7 +10,9 @@ Per step ``dt`` of the log (``k = 0 .. N``, ``t = k dt``):
    ``(t, q, v)`` and the active contacts; its torques are held until the next tick
    (zero-order hold), or the servos track the joint reference (``--actuation servo``);
 3. the engine steps; the recorder logs the row (state, engine output, command, reference);
-4. at a controller tick, the joint reference advances (the kinematic integration of eq. 10).
+4. at a controller tick, the joint reference advances (the kinematic integration of eq. 10;
+   under the QP law in torque actuation the law's own solve of step 2 integrated,
+   :class:`stance.run.reference.SolvedReference`: one QP a tick).
 
 A step the engine cannot take ends the run before its row ("divergence"); a row the
 engine flags (constraint error beyond ``max_contact_error``, a fall) ends it after its row.
@@ -39,9 +41,10 @@ from stance.errors import SimulationError
 from stance.model.build import RobotModel
 from stance.run.actuation import Actuation
 from stance.run.events import Event, derive_events
-from stance.run.goal_stream import servo_goals
+from stance.run.goal_stream import servo_goals, solved_goals, tick_rows
 from stance.run.progress import Progress
 from stance.run.recorder import Recorder
+from stance.run.reference import SolvedReference
 from stance.run.setup import Setup, make_controller, make_law, make_reference, make_setup
 from stance.run.summary import Summary, summarize
 from stance.runlog import RunLog
@@ -141,8 +144,9 @@ def closed_loop(
     q, v = engine.state()
     out = act.control(0.0, q, v, contacts)
     sigma0 = np.array([out.command.feet[f].sigma_min for f in feet])
-    ref = make_reference(setup, sigma0, contacts)
+    ref = make_reference(setup, sigma0, contacts, law)
     stream, ref, stream_info = servo_goals(setup, ref, n_steps, every)
+    solved = ref if isinstance(ref, SolvedReference) else None  # the law's solve (torques)
     try:
         settle = engine.settle()
     except StepFailed as exc:
@@ -150,6 +154,8 @@ def closed_loop(
     if settle:
         q, v = engine.state()
         out = act.control(0.0, q, v, contacts)
+    if solved is not None:
+        solved.solved(q, v, out)
     rec.start_phase(0.0, contacts.feet, q)
     schedule, phase = setup.plan.schedule, 0
     push = np.asarray(s.push_impulse, dtype=float) / s.push_duration  # [N] while it lasts
@@ -193,11 +199,26 @@ def closed_loop(
         if k == n_steps:
             break
         if k % every == 0:
+            if solved is not None:
+                solved.solved(q, v, out)  # this tick's (the law ran at this k)
             rec.record_tick(k, ref.advance(t, contacts.feet))
     extra: dict[str, Any] = {"settle": settle} if settle else {}
+    if solved is not None and solved.servo is not None and k_last >= 0:
+        stream_info = _solved_goals(setup, rec, k_last + 1, every)
     if stream_info is not None:
         extra["servo_goals"] = stream_info
     return finish(setup, rec, k_last + 1, ending, wall0, "python", engine, extra, act)
+
+
+def _solved_goals(setup: Setup, rec: Recorder, rows: int, every: int):
+    """The log's ``servo_goal`` of a :class:`SolvedReference` with the servos' feedforward,
+    made after the run from the goals it held at its ticks
+    (:func:`stance.run.goal_stream.solved_goals`); returns what the summary says of them."""
+    at = tick_rows(rows, every)
+    A = rec.A
+    goals, info = solved_goals(setup, A["joint_ref"][at], A["servo_goal"][at], rows)
+    A["servo_goal"][:rows] = goals
+    return info
 
 
 def _switch(

@@ -8,10 +8,12 @@ reference. This is what ``joint_trajectory.csv`` holds and what servos track
 (``--actuation servo``). It keeps inside the robot file's joint limits: a joint that
 reaches a limit stays on it with its rate zeroed (a servo must never be sent beyond it).
 
-Under the QP law the reference is the QP's own plan instead (:class:`PlannedReference`): the
-law solved on the reference's state (its base included, its feet held where the schedule
-puts them) and its accelerations integrated the same way, so that servos track a motion
-that respects the floor, the joint limits and the legs' reach, not the paper's path.
+Under the QP law the reference is the QP's own accelerations integrated the same way, so
+that servos track a motion that respects the floor, the joint limits and the legs' reach,
+not the paper's path: in servo actuation its own plan (:class:`PlannedReference`: the law
+solved on the reference's state, its base included, its feet held where the schedule puts
+them), run ahead of the run; in torque actuation the law's own solve on the simulated robot
+(:class:`SolvedReference`: one QP a tick, issue 26).
 """
 
 from __future__ import annotations
@@ -158,6 +160,65 @@ class PlannedReference(JointReference):
             self.offset = goal_offset(out.tau[6:] + self.emf * self.v[6:], self.servo)
         self.v = self.v + a * self.dt
         self.q = pin.integrate(self.robot.model, self.q, self.v * self.dt)
+        return Tick(self.sigma.copy(), ext, self._saturate())
+
+
+class SolvedReference(JointReference):
+    """The joint reference of the QP law in torque actuation: the law's own solve at each
+    controller tick, on the simulated robot's state, integrated one control period.
+
+    At a tick the law has solved on the robot's (q, v) (:meth:`solved` hands that solve
+    over): the reference's next state is ``v + a dt`` and ``pin.integrate(q, (v + a dt)
+    dt)`` with ``a = law.problem.x[:nv]``, as :meth:`PlannedReference.advance` integrates its
+    own, the joints kept inside their limits; the servos' feedforward (``servo``, ``emf``
+    as in :class:`PlannedReference`) is ``goal_offset(tau + emf v)`` of the same solve.
+
+    Why: a plan that runs the QP again on its own integrated state is a second QP a tick,
+    and under torques in our engine it equals the simulated robot to 1e-11 rad until the
+    first touch-down (1.7 mrad after, the impacts): one QP a tick does (issue 26). What
+    it means for ``joint_trajectory.csv``: in torque actuation the file is the motion the
+    simulated robot made, one control period ahead of it (in MuJoCo that includes its
+    contacts' slip), not a plan of its own; it cannot be run ahead, so its goals are
+    smoothed and rate limited after the run (:func:`stance.run.goal_stream.solved_goals`).
+
+    At t = 0 the reference stands at q0 with the feedforward of the law's first solve (at
+    the state the run starts from); a tick uses the last solve before it, which is the
+    tick's own (the law runs at every controller tick and at each switch of the schedule;
+    a switch between ticks advances nothing)."""
+
+    def __init__(self, robot, law, q0, dt, feet, geoms, sigma0, servo=None, emf=None) -> None:
+        super().__init__(robot, law.controller, q0, dt, feet, geoms, sigma0)
+        self.law, self.servo = law, servo
+        self.emf = np.zeros(robot.n_joints) if emf is None else np.asarray(emf, dtype=float)
+        self.offset = np.zeros(robot.n_joints)  # [rad] the feedforward now
+        self.ticks = 0
+        self._solve: tuple | None = None
+
+    @property
+    def goals(self) -> np.ndarray:
+        """The joint angles plus the servos' feedforward, inside the limits.  (n,)"""
+        if self.servo is None:
+            return self.q[7:]
+        return np.clip(self.q[7:] + self.offset, self.robot.lower, self.robot.upper)
+
+    def solved(self, q: np.ndarray, v: np.ndarray, out) -> None:
+        """The law's solve on the robot's (q, v) (nq,), (nv,), its output ``out`` (LawOutput);
+        before the first tick its feedforward is the reference's (t = 0)."""
+        a = np.array(self.law.problem.x[: self.robot.nv])
+        self._solve = (np.array(q, dtype=float), np.array(v, dtype=float), out, a)
+        if self.ticks == 0 and self.servo is not None:
+            self.offset = goal_offset(out.tau[6:] + self.emf * v[6:], self.servo)
+
+    def advance(self, t: float, active: tuple[str, ...]) -> Tick:
+        assert self._solve is not None, "SolvedReference.advance before the law's solve"
+        q, v, out, a = self._solve
+        self.q = q
+        ext = self._extensions(out.command.feet)
+        if self.servo is not None:
+            self.offset = goal_offset(out.tau[6:] + self.emf * v[6:], self.servo)
+        self.v = v + a * self.dt
+        self.q = pin.integrate(self.robot.model, q, self.v * self.dt)
+        self.ticks += 1
         return Tick(self.sigma.copy(), ext, self._saturate())
 
 

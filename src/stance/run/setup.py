@@ -314,26 +314,35 @@ def qp_speed_limits(setup: Setup) -> np.ndarray:
     return servo.loaded_speed(desc) * (1.0 - setup.scenario.qp_speed_margin)
 
 
-def make_reference(setup: Setup, sigma0: np.ndarray, contacts: dyn.ContactSet):
+def make_reference(setup: Setup, sigma0: np.ndarray, contacts: dyn.ContactSet, law=None):
     """The joint reference of the setup's law: the paper's eq. (10) integrated (transfer
     'realized', joint limits held), or, for a law that plans whole-body accelerations
-    (the QP law), its own plan (:class:`stance.run.reference.PlannedReference`; for servos,
-    with the compliance feedforward unless ``[control] servo_feedforward = false``)."""
-    from stance.run.reference import JointReference, PlannedReference
+    (the QP law), its accelerations integrated: in torque actuation the solve of ``law``
+    (the law the loop runs on the robot) at each tick
+    (:class:`stance.run.reference.SolvedReference`: one QP a tick), in servo actuation its
+    own plan, run ahead of the run (:class:`stance.run.reference.PlannedReference`; a QP of
+    its own); for servos, with the compliance feedforward unless ``[control]
+    servo_feedforward = false``."""
+    from stance.run.reference import JointReference, PlannedReference, SolvedReference
 
     s = setup.scenario
     args = (setup.robot, None, setup.q0, s.control_dt, setup.feet, setup.geoms, sigma0)
     if s.law == "qp":
-        law = make_law(setup)
         params, emf = plan_feedforward(setup)
-        return PlannedReference(*args[:1], law, *args[2:], contacts, s.floor_z, params, emf)
+        if s.actuation != "servo":
+            if law is None:
+                raise ValueError("make_reference: torque actuation under the QP law needs its law")
+            return SolvedReference(*args[:1], law, *args[2:], params, emf)
+        plan = make_law(setup)
+        return PlannedReference(*args[:1], plan, *args[2:], contacts, s.floor_z, params, emf)
     kin = make_controller(setup, "realized", limit_dt=s.control_dt)
     return JointReference(args[0], kin, *args[2:])
 
 
 def plan_feedforward(setup: Setup) -> tuple[Any, np.ndarray | None]:
     """(the servos' parameters, the back-EMF the law's model lacks (n,) or None) of the QP
-    plan's feedforward (:class:`stance.run.reference.PlannedReference`), (None, None) where
+    plan's feedforward (:class:`stance.run.reference.PlannedReference`,
+    :class:`~stance.run.reference.SolvedReference`), (None, None) where
     the plan has none: servo actuation, or in torque actuation a walk (its file is for
     servos; the other QP scenarios' plan is written without it), on a robot file with a
     servo bus, unless ``[control] servo_feedforward = false``."""

@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 8
+#define SF_ABI_VERSION 9
 
 extern "C" {
 
@@ -87,8 +87,6 @@ struct SfConfig
                               // p, p_dot, p_ddot, yaw, its rate and acceleration (world_foot;
                               // NaN where the foot is on the floor)
   const double * ref_com;     // (n_ref_rows, 9) the CoM: c, c_dot, c_ddot (WalkReferences.com)
-  int plan_presolve;          // 1: the QP's plan solves its first tick twice, as
-                              // PlannedReference does for the servos' feedforward
 };
 
 // The QP law (stance.control.qp.QPLaw: QPSettings and QPWeights), for a run whose SfConfig
@@ -141,9 +139,9 @@ struct SfLog // the rows of the RunLog the loop makes (the Recorder's post-pass 
   double *limit_active;          // (N, n) 1 where the dynamics hold the joint at a limit
   double *law_status, *law_active; // (N,) the QP law's last tick: 1 fell back; bounds on
                                    // their limit (-1 after a fallback); 0 for other laws
-  double *plan_tau, *plan_v; // (N, n) the QP plan's joint torques and the plan's joint rates
-                             // before tick i - 1, at row i (row 0: plan_presolve's tick, v 0);
-                             // what the servos' feedforward is made of (NaN: none)
+  double *plan_tau, *plan_v; // (N, n) the QP law's joint torques and the robot's joint rates
+                             // at the reference's tick i - 1, at row i (row 0: the first
+                             // solve's, at t = 0); the servos' feedforward (NaN: none)
 };
 
 struct SfResult

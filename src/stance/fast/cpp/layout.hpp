@@ -54,7 +54,7 @@ namespace sf
         SF_F(SfConfig, lower), SF_F(SfConfig, upper), SF_F(SfConfig, limit_dt),
         SF_F(SfConfig, other_q0), SF_F(SfConfig, joint_limits),
         SF_F(SfConfig, n_ref_rows), SF_F(SfConfig, ref_row), SF_F(SfConfig, ref_rel),
-        SF_F(SfConfig, ref_world), SF_F(SfConfig, ref_com), SF_F(SfConfig, plan_presolve)}},
+        SF_F(SfConfig, ref_world), SF_F(SfConfig, ref_com)}},
       {"SfLog", sizeof(SfLog),
        {SF_F(SfLog, t), SF_F(SfLog, q), SF_F(SfLog, v), SF_F(SfLog, q_paper), SF_F(SfLog, tau),
         SF_F(SfLog, wrenches), SF_F(SfLog, zmp),

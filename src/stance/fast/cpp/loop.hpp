@@ -5,7 +5,7 @@
 // step, one row of the log (stance.run.recorder.Recorder.record: the ZMP of the wrenches
 // and the phase's support-polygon margin, CoM, torso pose, leg extension, sole corners), and
 // the joint reference (stance.run.reference): the kinematic integration of the controller,
-// or under the QP law its own plan (PlannedReference: the QP on the reference's state).
+// or under the QP law the law's own solve integrated (SolvedReference: one QP a tick).
 #pragma once
 
 #include <pinocchio/algorithm/joint-configuration.hpp>
@@ -60,16 +60,9 @@ namespace sf
     Vec impulse;                    // (6k) of the last touch-down, contact order
     int impulse_row;
     Vec wq, wv, wt, wqn, wvn; // the C functions' work vectors: no allocation per call
-    // the QP law (law kind QP): the law's QP, and the joint reference's plan (its own QP,
-    // controller and dynamics on the reference's state, its feet welded where it lands them)
-    std::unique_ptr<QPLaw> qp, qp_ref;
-    std::unique_ptr<Controller> ref_ctrl;
-    std::unique_ptr<Dynamics> ref_dyn;
-    std::vector<int> ref_active;
-    Command plan_cmd;
-    Vec tau_ref;
+    // the QP law (law kind QP): its QP, whose solve is also the joint reference's
+    std::unique_ptr<QPLaw> qp;
     int law_status, law_active; // the last tick's (the log's law_status, law_active)
-    int plan_presolve;          // 1: the plan's first tick is solved twice (SfConfig)
 
     Sim(const SfModelSpec & spec, const SfConfig & c)
     : model(build_model(spec))
@@ -85,7 +78,7 @@ namespace sf
     , switch_phase(c.switch_phase, c.switch_phase + c.n_switches)
     , impulse(Vec::Zero(6 * c.nfeet)), impulse_row(-1)
     , wq(nq), wv(nv), wt(nv), wqn(nq), wvn(nv)
-    , law_status(0), law_active(0), plan_presolve(c.plan_presolve)
+    , law_status(0), law_active(0)
     {
       for (int i = 0; i < k; ++i)
       {
@@ -110,11 +103,6 @@ namespace sf
       for (int p : switch_phase)
         if (p < 0 || p >= c.n_phases)
           throw std::invalid_argument("switch phase");
-      if (law.kind == QP)
-      {
-        ref_ctrl.reset(new Controller(ctrl));
-        ref_dyn.reset(new Dynamics(dyn));
-      }
       const Vec q0 = pin::neutral(model);
       start(q0);
     }
@@ -125,7 +113,6 @@ namespace sf
       if (law.kind != QP)
         throw std::invalid_argument("not a QP law");
       qp.reset(new QPLaw(c, soles.joint, nv));
-      qp_ref.reset(new QPLaw(c, soles.joint, nv));
     }
 
     const std::vector<LoadShare> * load() const
@@ -165,13 +152,7 @@ namespace sf
       impulse_row = -1;
       law_status = law_active = 0;
       if (qp)
-      {
         qp->reset();
-        qp_ref->reset();
-        ref_dyn->target = target0;
-        ref_active = active;
-        ref_dyn->set_active(dyn.act);
-      }
     }
 
     // stance.run.loop._switch at step `row`, then Recorder.start_phase: kept feet keep
@@ -222,35 +203,30 @@ namespace sf
       return law.kind == INVERSE_DYNAMICS;
     }
 
-    // PlannedReference.advance at a controller tick from t: the QP on the reference's state
-    // (qk, vk), its feet following the schedule (a foot that lands is welded where the
-    // reference has it), its accelerations integrated; the joints kept inside their limits.
-    void plan_tick(double t, Vec & qk, Vec & vk, Vec & qk_next, std::vector<double> & ref_sigma,
-                   SfLog & L, int s)
+    // The law's feedforward terms at a tick: row i of plan_tau, plan_v (the law's joint
+    // torques and the robot's joint rates the servos' feedforward is made of).
+    void log_plan(int i, const Vec & v, const Vec & tau, SfLog & L) const
     {
-      if (ref_active != active)
-      {
-        for (int i = 0; i < k; ++i)
-          if (active[i] && !ref_active[i])
-            ref_dyn->target[i] = ref_dyn->placed(i, qk, floor_z);
-        ref_active = active;
-        ref_dyn->set_active(dyn.act);
-      }
-      ref_ctrl->command(t, qk, vk, 0, plan_cmd, false, active.data());
-      qp_ref->tick(t, qk, vk, plan_cmd, *ref_ctrl, *ref_dyn, active, load(), tau_ref);
-      const int i = s / every + 1; // the goals' row this tick's torque makes
-      Eigen::Map<Vec>(L.plan_tau + i * n, n) = tau_ref.tail(n);
-      Eigen::Map<Vec>(L.plan_v + i * n, n) = vk.tail(n);
-      const Data & d = ref_dyn->data; // at qk
+      Eigen::Map<Vec>(L.plan_tau + i * n, n) = tau.tail(n);
+      Eigen::Map<Vec>(L.plan_v + i * n, n) = v.tail(n);
+    }
+
+    // SolvedReference.advance at a controller tick at row s: the law's solve there on the
+    // robot's (q, v) (its accelerations qp->x, its torques tau, its command cmd) integrated
+    // one control period; the joints kept inside their limits. Before the row's state steps.
+    void solved_tick(const Vec & q, const Vec & v, const Vec & tau, const Command & cmd,
+                     Vec & qk, Vec & vk, std::vector<double> & ref_sigma, SfLog & L, int s)
+    {
+      log_plan(s / every + 1, v, tau, L); // the goals' row this tick makes
       for (int i = 0; i < k; ++i)
       {
-        ref_sigma[i] = plan_cmd.feet[i].sigma_min;
-        L.tick_sigma[s * k + i] = plan_cmd.feet[i].sigma_min;
-        L.tick_ext[s * k + i] = (d.oMi[ankle[i]].translation() - d.oMi[hip[i]].translation()).norm();
+        const int ik = s * k + i;
+        ref_sigma[i] = cmd.feet[i].sigma_min;
+        L.tick_sigma[ik] = cmd.feet[i].sigma_min;
+        L.tick_ext[ik] = L.leg_extension[ik]; // at q: the row's
       }
-      vk += qp_ref->x.head(nv) * control_dt;
-      pin::integrate(model, qk, vk * control_dt, qk_next);
-      qk.swap(qk_next);
+      vk = v + qp->x.head(nv) * control_dt;
+      pin::integrate(model, q, vk * control_dt, qk);
       saturate(qk, vk, L.tick_limit + s * n);
     }
 
@@ -381,13 +357,8 @@ namespace sf
         ref_sigma[i] = cmd.feet[i].sigma_min;
       std::fill(L.plan_tau, L.plan_tau + (n_steps + 1) * n, kNaN);
       std::fill(L.plan_v, L.plan_v + (n_steps + 1) * n, kNaN);
-      if (law.kind == QP && plan_presolve) // PlannedReference's first law call (at rest)
-      {
-        ref_ctrl->command(0.0, qk, vk, 0, plan_cmd, false, active.data());
-        qp_ref->tick(0.0, qk, vk, plan_cmd, *ref_ctrl, *ref_dyn, active, load(), tau_ref);
-        Eigen::Map<Vec>(L.plan_tau, n) = tau_ref.tail(n);
-        Eigen::Map<Vec>(L.plan_v, n).setZero();
-      }
+      if (law.kind == QP) // SolvedReference at t = 0: the feedforward of the first solve
+        log_plan(0, v, tau, L);
       res.status = OK;
       res.rows = 0;
       std::size_t next = 0;
@@ -449,14 +420,14 @@ namespace sf
             impulse.segment<6>(6 * dyn.act[j]) = lam.segment<6>(6 * j);
           impulse_row = s + 1;
         }
-        q.swap(q_next);
-        v.swap(v_next);
-        if (s % every == 0 && law.kind == QP) // the QP's plan, at the controller rate
+        if (s % every == 0 && law.kind == QP) // the law's solve, at the controller rate
         {
-          plan_tick(t, qk, vk, qk_next, ref_sigma, L, s);
+          solved_tick(q, v, tau, cmd, qk, vk, ref_sigma, L, s);
           lap(3);
         }
-        else if (s % every == 0) // the joint reference, at the controller rate
+        q.swap(q_next);
+        v.swap(v_next);
+        if (s % every == 0 && law.kind != QP) // the joint reference, at the controller rate
         {
           ctrl.command(t, qk, vk, 1, kin, ctrl.limit_dt > 0, active.data());
           for (int i = 0; i < k; ++i)
