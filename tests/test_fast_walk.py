@@ -1,8 +1,9 @@
 """A walk in the compiled loop (issue 26) against the Python loop: the QP law with the
 walk's world references (the controller's foot references relative to the torso, the CoM
 task and the swinging foot's task in the world, sampled in Python where the law runs:
-stance.fast.walk), its joint reference the QP's own plan with the servos' feedforward (a
-walk's file is for servos), our engine, torque actuation.
+stance.fast.walk), its joint reference the law's own solve integrated (one QP a tick,
+stance.run.reference.SolvedReference) with the servos' feedforward (a walk's file is for
+servos), our engine, torque actuation.
 
 Tick by tick (test_fast_qp's comparison): the compiled QP law and the Python's at 320
 consecutive states of a Python walk through its first lift-off and swing, and around its
@@ -10,8 +11,9 @@ first touch-down, to test_fast_qp's 1e-9 of their scale (measured: 3.4e-12 on th
 accelerations, 2.4e-13 on the torques; bounds bind at 4 of the ticks). Run by run: a walk
 of 4 steps (4.48 s) in both loops, and one of 2 steps with the controller at 500 Hz and
 the schedule's switches between its ticks, every logged array, the events and the summary
-to 1e-10, as the other compiled runs (measured: 1.0e-11 on the wrenches [N], 1.9e-12 on
-the torques, 2.8e-14 on the servo goals [rad]; 500 Hz: 6.3e-12 on the wrenches).
+to 1e-10, as the other compiled runs (measured: 1.0e-11 on the wrenches [N], 2.3e-12 on
+the torques, 2.6e-14 on the servo goals [rad]; 500 Hz: 5.8e-12 on the wrenches, 2.2e-14
+on the servo goals).
 """
 
 from __future__ import annotations

@@ -70,7 +70,7 @@ def print_report(r: dict[str, Any]) -> None:
     if r.get("ratio_qp_step_vs_mujoco") is not None:
         print(
             f"  our step, QP law [compiled] / MuJoCo           {_x(r['ratio_qp_step_vs_mujoco'])}"
-            f" ({_us(r['ours_qp_step_us'])}; the law and its plan: two QPs a tick)"
+            f" ({_us(r['ours_qp_step_us'])}; one QP a tick: the law's, its solve the joint reference)"
         )
     print(f"  MuJoCo contacts at the end                     {r['mujoco_contacts']}")
     laws = (("agreement", "paper's law"), ("agreement_id", "inverse dynamics"))

@@ -23,7 +23,7 @@ C++ solver, all ticks in one call) on 100 states of the paper's run under the QP
 against (c), beside issue 12's goal of 10 x (``qp_law_goal_ratio``, ``qp_law_goal_met``);
 ``ratio_python_qp_law_vs_mujoco`` the Python law (stance.control.qp, proxsuite's Python
 binding) on the same states, and ``ratio_qp_step_vs_mujoco`` the whole compiled closed-loop
-step under the QP law (two QPs a tick: the law and its plan, the joint reference). All are
+step under the QP law (one QP a tick: the law's, whose solve is the joint reference). All are
 measured in interleaved rounds; each ratio is the median of the per-round ratios, so a
 machine that gets busier during the run does not favour one side. Extras: both
 implementations when both exist, MuJoCo's own C loop (``mj_step(m, d, nstep)``), our
