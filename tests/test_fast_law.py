@@ -66,12 +66,13 @@ def test_the_runs_are_not_trivial(runs):
         assert np.ptp(ref.log["com"][:, 0]) > 0.005  # it moved forward
 
 
-def test_servo_actuation_and_step_python_keep_the_python_law():
-    """On the servos the law's torques are not applied (only its controller runs): nothing
-    to compile; ``--step python`` is the reference."""
-    s = walk_scenario(2, engine="mujoco", actuation="servo").with_overrides(duration=0.02)
-    assert sim.simulate(s).summary["law_step"] == "python"
-    assert (
-        sim.simulate(_paper("qp").with_overrides(duration=0.02), step="python").summary["law_step"]
-        == "python"
-    )
+def test_on_the_servos_the_plan_run_ahead_is_the_compiled_law():
+    """On the servos the law's torques are not applied (only its controller runs on the
+    robot); its QP plans the joints ahead (PlannedReference), in the library with
+    ``auto``: the same goals as the Python plan's, to rounding."""
+    s = walk_scenario(2, engine="mujoco", actuation="servo").with_overrides(duration=0.6)
+    ref, out = sim.simulate(s, step="python"), sim.simulate(s)
+    assert ref.summary["law_step"] == "python" and out.summary["law_step"] == "compiled"
+    for key in ("servo_goal", "joint_ref", "q"):
+        np.testing.assert_allclose(out.log[key], ref.log[key], rtol=0, atol=1e-10, err_msg=key)
+    assert np.ptp(ref.log["servo_goal"], axis=0).max() > 0.01  # the plan moves the joints

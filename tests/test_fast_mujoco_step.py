@@ -46,10 +46,26 @@ CASES = {
 }
 
 
+def _substeps_only(s):
+    """The Python loop and law with MuJoCo's substeps compiled (``auto`` compiles the law
+    too: tests/test_fast_law.py)."""
+    from stance.engines.mujoco import MujocoEngine
+    from stance.run.loop import closed_loop
+    from stance.run.setup import make_law, make_setup
+
+    setup = make_setup(s)
+    engine = MujocoEngine.from_setup(setup)
+    try:
+        assert engine.use_compiled_step()
+        return closed_loop(setup, engine, make_law(setup))
+    finally:
+        engine.close()
+
+
 @pytest.fixture(scope="module", params=sorted(CASES))
 def runs(request):
     s = CASES[request.param]()
-    return request.param, sim.simulate(s, step="python"), sim.simulate(s, step="auto")
+    return request.param, sim.simulate(s, step="python"), _substeps_only(s)
 
 
 def test_the_compiled_substeps_give_the_python_steps_run(runs):
