@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 10  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 11  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -312,6 +312,8 @@ def declare(lib: C.CDLL) -> None:
     lib.sf_profile.argtypes = [vp, P_DBL, P_DBL, P_DBL, i, P_DBL]
     lib.sf_mujoco_step.argtypes = [vp, vp, i, i, i, P_INT, P_DBL, i, P_DBL, P_INT, P_DBL, P_INT]
     lib.sf_mujoco_step.restype = i
+    lib.sf_floor_margins.argtypes = [i, i, P_DBL, P_INT, P_INT, P_DBL, P_DBL]
+    lib.sf_floor_margins.restype = None
     lib.sf_qp_configure.argtypes = [vp, C.POINTER(_QPConfig)]
     lib.sf_qp_law.argtypes = [
         vp, d, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Foot), C.POINTER(_QPTick),

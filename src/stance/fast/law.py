@@ -47,12 +47,18 @@ class CompiledLaw:
         self.name, self.controller = law.name, law.controller
         self.settings = getattr(law, "settings", None)
         self.feet = tuple(setup.feet)
+        self._setup, self._reference = setup, reference
         run_setup = make_run_setup(setup, law, reference, law_only=True)
         qp = make_qp_setup(setup, law) if law.name == "qp" else None
         self._cm = _lib.CompiledModel(lib, setup.robot, run_setup, qp)
         self._targets = run_setup.target.copy()  # (k, 12) every foot's weld, t = 0's
         self._welded: Any = None  # the ContactSet welded (held: its identity is the key)
         self.problem = SimpleNamespace(x=np.zeros(setup.robot.nv))
+
+    def twin(self, law) -> CompiledLaw:
+        """Another Python law of the same setup (a plan's: its own solver and state) in the
+        library, as this one is."""
+        return CompiledLaw(self._setup, law, self._reference)
 
     def _weld(self, contacts) -> None:
         """The library's feet on the floor where ``contacts`` puts them (when it changed)."""

@@ -446,4 +446,12 @@ int sf_mujoco_step(const void * m, void * d, int substeps, int mean, int floor,
                          mean, floor, foot_of, points, k, W, counts, qacc, limited);
 }
 
+// stance.zmp.floor_support_margin of n rows in one call (the walk metrics' post-pass): see
+// cpp/support.hpp floor_margins.
+void sf_floor_margins(int n, int k, const double * corners, const int * on_floor,
+                      const int * loaded, const double * zmp, double * out)
+{
+  sf::floor_margins(n, k, corners, on_floor, loaded, zmp, out);
+}
+
 } // extern "C"

@@ -335,11 +335,9 @@ def make_reference(setup: Setup, sigma0: np.ndarray, contacts: dyn.ContactSet, l
                 raise ValueError("make_reference: torque actuation under the QP law needs its law")
             return SolvedReference(*args[:1], law, *args[2:], params, emf)
         plan = make_law(setup)
-        if getattr(law, "compiled", False):  # the loop's law is the library's: so is the plan's
-            from stance.fast.law import CompiledLaw
-
-            ref = make_controller(setup, "realized", limit_dt=s.control_dt)
-            plan = CompiledLaw(setup, plan, ref)
+        twin = getattr(law, "twin", None)  # the loop's law is the library's: so is the plan's
+        if twin is not None:
+            plan = twin(plan)
         return PlannedReference(*args[:1], plan, *args[2:], contacts, s.floor_z, params, emf)
     kin = make_controller(setup, "realized", limit_dt=s.control_dt)
     return JointReference(args[0], kin, *args[2:])

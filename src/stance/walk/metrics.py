@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from stance.fast.margins import floor_support_margin as compiled_margin
 from stance.legs import leg_length
 from stance.model.build import RobotModel
 from stance.servo import actuator_limits
@@ -155,9 +156,10 @@ def phase_margins(log, t_ok: float, weight: float) -> dict[str, float | None]:
     t, fz = log["t"], log["wrenches"][:, :, 2]
     rows = (t <= t_ok + 1e-12) & (fz.sum(axis=1) >= MIN_LOAD * weight)
     loaded = (fz > MIN_NORMAL_FORCE) & (log["contact_active"] > 0) & rows[:, None]
-    margin = floor_support_margin(
-        log["zmp"], log["sole_corners"], on_floor(log["sole_height"]), loaded
-    )
+    args = (log["zmp"], log["sole_corners"], on_floor(log["sole_height"]), loaded)
+    margin = compiled_margin(*args)  # the library's, the same operations, where built
+    if margin is None:
+        margin = floor_support_margin(*args)
     n_active = log["contact_active"].sum(axis=1)
     out: dict[str, float | None] = {}
     for kind, mask in (("single", n_active == 1), ("double", n_active >= 2)):

@@ -116,4 +116,57 @@ namespace sf
       return convex_hull(pts);
     }
   };
+  // stance.zmp.signed_margin for any polygon: three or more vertices as above; two, the
+  // segment (0 on it, - off it); one, the point; none: NaN.
+  inline double signed_margin_any(const Vec2 & p, const std::vector<double> & poly)
+  {
+    const int m = (int)poly.size() / 2;
+    if (!p.allFinite() || m == 0)
+      return kNaN;
+    if (m >= 3)
+      return signed_margin(p, poly);
+    const double ax = poly[0], ay = poly[1], bx = poly[2 * m - 2], by = poly[2 * m - 1];
+    const double ex = bx - ax, ey = by - ay, ee = ex * ex + ey * ey;
+    double s = 0.0;
+    if (ee > 0)
+      s = std::min(std::max(((p[0] - ax) * ex + (p[1] - ay) * ey) / ee, 0.0), 1.0);
+    const double dx = ax + s * ex - p[0], dy = ay + s * ey - p[1];
+    return -std::sqrt(dx * dx + dy * dy) + 0.0;
+  }
+
+  // stance.zmp.floor_support_margin, row by row: the ZMP's margin to the hull of the sole
+  // corners on the floor of the feet pressed (a pressed foot with no corner on the floor:
+  // its lowest corners). corners (n, k, 4, 3), on_floor (n, k, 4), loaded (n, k), zmp (n, 2);
+  // out (n,): NaN where the ZMP is undefined or no foot is pressed.
+  inline void floor_margins(int n, int k, const double * corners, const int * on_floor,
+                            const int * loaded, const double * zmp, double * out)
+  {
+    std::vector<double> pts;
+    for (int r = 0; r < n; ++r)
+    {
+      const Vec2 p(zmp[2 * r], zmp[2 * r + 1]);
+      bool any = false;
+      for (int f = 0; f < k; ++f)
+        any = any || loaded[r * k + f];
+      if (!p.allFinite() || !any)
+      {
+        out[r] = kNaN;
+        continue;
+      }
+      pts.clear();
+      for (int f = 0; f < k; ++f)
+      {
+        if (!loaded[r * k + f])
+          continue;
+        const double * c = corners + 12 * (r * k + f);
+        const int * down = on_floor + 4 * (r * k + f);
+        const bool some = down[0] || down[1] || down[2] || down[3];
+        const double lowest = std::min(std::min(c[2], c[5]), std::min(c[8], c[11]));
+        for (int j = 0; j < 4; ++j)
+          if (some ? down[j] != 0 : c[3 * j + 2] <= lowest)
+            pts.insert(pts.end(), {c[3 * j], c[3 * j + 1]});
+      }
+      out[r] = signed_margin_any(p, convex_hull(pts));
+    }
+  }
 } // namespace sf
