@@ -6,7 +6,7 @@ Compiled: our engine (feet welded by the contact schedule, touch-down impacts, j
 at the robot file's limits as :mod:`stance.joint_limits` holds them), torque actuation, the
 paper's law (eq. 12), the inverse-dynamics law (with the plan's load shares and the damping
 feedforward) and the QP law (its settings as :class:`~stance.fast.setup.QPSetup`,
-:func:`make_qp_setup`; its joint reference its own plan), any plan made of eq. (5)
+:func:`make_qp_setup`; its joint reference its own solve integrated, one QP a tick), any plan made of eq. (5)
 profiles (time-shifted, per axis) for the torso and for each foot, any contact schedule,
 legs of six joints; under the QP law, a walk's world references (``Plan.references``: the
 controller's foot references, the QP's CoM and world swing-foot tasks), sampled where the
@@ -24,7 +24,6 @@ from stance.fast import _abi
 from stance.fast._abi import KINDS, LAWS, OBJECTIVES, UnsupportedError, _se3_rows
 from stance.fast.setup import QPSetup, RunSetup
 from stance.fast.walk import reference_tables
-from stance.run.setup import plan_feedforward
 from stance.zmp import sole_corners_world
 
 SUPPORTED = {"engine": "stance", "actuation": "torque"}
@@ -41,6 +40,20 @@ def unsupported(setup) -> str | None:
             return f"{name} {value!r} is not compiled; valid: {valid!r} (use the Python path)"
     if any(s.push_impulse):
         return "a push on the torso ([push]) is not compiled"
+    return _plan_unsupported(setup)
+
+
+def law_unsupported(setup) -> str | None:
+    """Why the compiled law alone (:class:`stance.fast.law.CompiledLaw`, in another engine's
+    step-by-step loop) cannot run this setup's law (one line), None when it can."""
+    s = setup.scenario
+    if s.law not in LAWS:
+        return f"law {s.law!r} is not compiled; valid: {', '.join(LAWS)} (use the Python path)"
+    return _plan_unsupported(setup)
+
+
+def _plan_unsupported(setup) -> str | None:
+    s = setup.scenario
     if setup.plan.references is not None and s.law != "qp":
         return f"a plan with world references (a walk's) under law {s.law!r} is not compiled"
     trajectories = [setup.plan.torso, *setup.plan.feet.values()]
@@ -109,10 +122,11 @@ def _profiles(ctrl, feet: tuple[str, ...]) -> dict:
     }
 
 
-def make_run_setup(setup, law, reference) -> RunSetup:
+def make_run_setup(setup, law, reference, law_only: bool = False) -> RunSetup:
     """The RunSetup of a setup, its law (PaperLaw or InverseDynamicsLaw) and its joint
-    reference's controller (transfer 'realized', with its limit step)."""
-    reason = unsupported(setup)
+    reference's controller (transfer 'realized', with its limit step); ``law_only``: for
+    the law alone in another engine's loop (:func:`law_unsupported`)."""
+    reason = law_unsupported(setup) if law_only else unsupported(setup)
     if reason is not None:
         raise UnsupportedError(f"compiled step: {reason}")
     s, robot, q0 = setup.scenario, setup.robot, setup.q0
@@ -139,7 +153,6 @@ def make_run_setup(setup, law, reference) -> RunSetup:
     walk: dict = {}
     if refs is not None:
         walk = reference_tables(setup, initial, steps, phase_of)
-        walk["plan_presolve"] = int(plan_feedforward(setup)[0] is not None)
     return RunSetup(
         feet=feet,
         target=np.array([_se3_rows(T) for T in placed.targets]),
