@@ -92,7 +92,7 @@ def test_paper_run_has_the_same_events_summary_and_meta(runs):
     assert any(e.kind == "singularity" for e in out.events)  # the paper's leg straightens
     assert out.log.meta == ref.log.meta
     for key, val in ref.summary.items():
-        if key in ("wall_time_s", "step"):  # how long, and which implementation
+        if key in ("wall_time_s", "step", "law_step"):  # how long, which implementation
             continue
         got = out.summary[key]
         if isinstance(val, float) or (isinstance(val, list) and val and isinstance(val[0], float)):

@@ -120,7 +120,7 @@ def test_events_summary_and_meta_equal_the_python_loop(pair):
         assert (pb["t_start"], pb["contacts"]) == (pa["t_start"], pa["contacts"])
         _same_polygon(pa["support_polygon"], pb["support_polygon"])
     for key, val in ref.summary.items():
-        if key in ("wall_time_s", "step", "phases"):
+        if key in ("wall_time_s", "step", "law_step", "phases"):
             continue
         _compare(out.summary[key], val, key)
 

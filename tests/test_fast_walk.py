@@ -153,7 +153,7 @@ def test_events_summary_and_meta_equal_the_python_loop(runs):
     for pa, pb in zip(phases_a, phases_b, strict=True):
         assert (pb["t_start"], pb["contacts"]) == (pa["t_start"], pa["contacts"])
     for key, val in ref.summary.items():
-        if key in ("wall_time_s", "step", "phases"):
+        if key in ("wall_time_s", "step", "law_step", "phases"):
             continue
         _close(out.summary[key], val, key)
 

@@ -155,7 +155,7 @@ def closed_loop(
     if isinstance(engine, FusedEngine) and on_step is None:
         rows, stop = engine.run_fused(setup, law, rec)
         end = None if stop is None else Event(*stop)
-        return finish(setup, rec, rows, end, wall0, "compiled", engine)
+        return finish(setup, rec, rows, end, wall0, "compiled", engine, {"law_step": "compiled"})
     contacts = setup.initial_contacts()
     engine.reset(setup.q0, np.zeros(robot.nv))
     engine.set_contacts(contacts)
