@@ -65,6 +65,12 @@ def test_auto_picks_the_compiled_loop(pair):
 
 def test_every_array_equals_the_python_loop(pair):
     name, ref, out = pair
+    assert_same_arrays(ref, out, TOL, name)
+
+
+def assert_same_arrays(ref, out, tol: float, name: str = "") -> None:
+    """Every logged array of ``out`` that of ``ref``: the same keys, rows and shapes, NaN
+    where it is NaN, the rest to ``tol``."""
     assert set(out.log.arrays) == set(ref.log.arrays)
     assert len(out.log) == len(ref.log)
     for key, a in ref.log.arrays.items():
@@ -72,7 +78,7 @@ def test_every_array_equals_the_python_loop(pair):
         assert b.shape == a.shape, key
         np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=key)
         a0, b0 = np.nan_to_num(a), np.nan_to_num(b)
-        np.testing.assert_allclose(b0, a0, rtol=0, atol=TOL, err_msg=f"{name}: {key}")
+        np.testing.assert_allclose(b0, a0, rtol=0, atol=tol, err_msg=f"{name}: {key}")
 
 
 def test_the_runs_are_not_trivial(pair):
@@ -110,6 +116,13 @@ def _same_polygon(a, b) -> None:
 
 def test_events_summary_and_meta_equal_the_python_loop(pair):
     name, ref, out = pair
+    assert_same_records(ref, out, _compare)
+
+
+def assert_same_records(ref, out, compare, phase_polygons: bool = True) -> None:
+    """The compiled run ``out`` against the Python run ``ref``: the same events, the same
+    meta (polygons as sets of vertices), the same phases, and every summary entry but how
+    long and which implementation ran equal by ``compare(got, want, key)``."""
     assert [e.as_dict() for e in out.events] == [e.as_dict() for e in ref.events]
     meta_a, meta_b = dict(ref.log.meta), dict(out.log.meta)
     phases_a, phases_b = meta_a.pop("phases"), meta_b.pop("phases")
@@ -118,11 +131,12 @@ def test_events_summary_and_meta_equal_the_python_loop(pair):
     assert len(phases_b) == len(phases_a)
     for pa, pb in zip(phases_a, phases_b, strict=True):
         assert (pb["t_start"], pb["contacts"]) == (pa["t_start"], pa["contacts"])
-        _same_polygon(pa["support_polygon"], pb["support_polygon"])
+        if phase_polygons:
+            _same_polygon(pa["support_polygon"], pb["support_polygon"])
     for key, val in ref.summary.items():
         if key in ("wall_time_s", "step", "law_step", "phases"):
             continue
-        _compare(out.summary[key], val, key)
+        compare(out.summary[key], val, key)
 
 
 def _compare(got, want, key) -> None:

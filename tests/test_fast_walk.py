@@ -30,7 +30,7 @@ from stance.scenario import load_scenario
 from stance.walk.plan import gait_of
 from stance.walk_cli import walk_duration
 from test_fast_qp import _compare, _pair, _within
-from test_fast_runs import _same_polygon
+from test_fast_runs import assert_same_arrays, assert_same_records
 
 pytestmark = pytest.mark.slow(weight=1)  # half a minute of simulation: scheduled early
 
@@ -122,14 +122,7 @@ def test_every_array_equals_the_python_loop(runs):
     ref, out = runs
     assert ref.summary["step"] == "python" and out.summary["step"] == "compiled"
     assert out.summary["completed"], out.summary["failure"]
-    assert set(out.log.arrays) == set(ref.log.arrays)
-    assert len(out.log) == len(ref.log)
-    for key, a in ref.log.arrays.items():
-        b = out.log[key]
-        assert b.shape == a.shape, key
-        np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=key)
-        a0, b0 = np.nan_to_num(a), np.nan_to_num(b)
-        np.testing.assert_allclose(b0, a0, rtol=0, atol=TOL, err_msg=key)
+    assert_same_arrays(ref, out, TOL)
 
 
 def test_the_walks_are_not_trivial(runs):
@@ -144,18 +137,7 @@ def test_the_walks_are_not_trivial(runs):
 
 def test_events_summary_and_meta_equal_the_python_loop(runs):
     ref, out = runs
-    assert [e.as_dict() for e in out.events] == [e.as_dict() for e in ref.events]
-    meta_a, meta_b = dict(ref.log.meta), dict(out.log.meta)
-    phases_a, phases_b = meta_a.pop("phases"), meta_b.pop("phases")
-    _same_polygon(meta_a.pop("support_polygon"), meta_b.pop("support_polygon"))
-    assert meta_b == meta_a
-    assert len(phases_b) == len(phases_a)
-    for pa, pb in zip(phases_a, phases_b, strict=True):
-        assert (pb["t_start"], pb["contacts"]) == (pa["t_start"], pa["contacts"])
-    for key, val in ref.summary.items():
-        if key in ("wall_time_s", "step", "law_step", "phases"):
-            continue
-        _close(out.summary[key], val, key)
+    assert_same_records(ref, out, _close, phase_polygons=False)
 
 
 def _close(got, want, key) -> None:

@@ -2,12 +2,30 @@
 // sf_qp_profile: the QP law's tick, piece by piece (the paper's and a walk's states).
 #pragma once
 
+#include <algorithm>
 #include <chrono>
+#include <limits>
 
 #include "loop.hpp"
 
 namespace sf
 {
+  // Mean time [ns] of one call of f over reps calls: the best of 20 batches (robust to a busy
+  // machine).
+  template <class F> double best_of(int reps, F && f)
+  {
+    typedef std::chrono::steady_clock clk;
+    double best = std::numeric_limits<double>::infinity();
+    for (int b = 0; b < 20; ++b)
+    {
+      const auto t0 = clk::now();
+      for (int i = 0; i < reps; ++i)
+        f();
+      best = std::min(best, std::chrono::duration<double, std::nano>(clk::now() - t0).count());
+    }
+    return best / reps;
+  }
+
 // Mean time [ns] over reps of the pieces of a closed-loop step at (q, v, tau):
   // [0] controller command (law), [1] relative kinematics, [2] one damped solve,
   // [3] dynamics solve, [4] its Pinocchio passes (FK, Jacobians, CRBA, RNEA) and contact
@@ -19,22 +37,11 @@ namespace sf
   inline int profile(Sim & s, const double * q, const double * v, const double * tau, int reps,
                      double * out)
   {
-    typedef std::chrono::steady_clock clk;
     Dynamics & d = s.dyn;
     const Vec qv = Eigen::Map<const Vec>(q, s.nq), vv = Eigen::Map<const Vec>(v, s.nv);
     const Vec tv = Eigen::Map<const Vec>(tau, s.nv);
     volatile double sink = 0.0;
-    auto time = [&](auto && f) { // the best of 20 batches: robust to a busy machine
-      double best = std::numeric_limits<double>::infinity();
-      for (int b = 0; b < 20; ++b)
-      {
-        const auto t0 = clk::now();
-        for (int i = 0; i < reps; ++i)
-          f();
-        best = std::min(best, std::chrono::duration<double, std::nano>(clk::now() - t0).count());
-      }
-      return best / reps;
-    };
+    auto time = [&](auto && f) { return best_of(reps, f); };
     Command cmd;
     try
     {
@@ -120,19 +127,8 @@ namespace sf
   {
     if (!s.qp)
       return QP_NOT_CONFIGURED;
-    typedef std::chrono::steady_clock clk;
     const Vec qv = Eigen::Map<const Vec>(q, s.nq), vv = Eigen::Map<const Vec>(v, s.nv);
-    auto time = [&](auto && f) { // the best of 20 batches, as profile's
-      double best = std::numeric_limits<double>::infinity();
-      for (int b = 0; b < 20; ++b)
-      {
-        const auto t0 = clk::now();
-        for (int i = 0; i < reps; ++i)
-          f();
-        best = std::min(best, std::chrono::duration<double, std::nano>(clk::now() - t0).count());
-      }
-      return best / reps;
-    };
+    auto time = [&](auto && f) { return best_of(reps, f); };
     Command cmd;
     Vec tau(s.nv);
     QPLaw & qp = *s.qp;
