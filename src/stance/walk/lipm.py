@@ -25,6 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 from scipy.linalg import solve_discrete_are
 
 GRAVITY = 9.81  # [m/s^2]
@@ -91,17 +92,35 @@ def com_from_zmp(
 ) -> tuple[np.ndarray, np.ndarray]:
     """The CoM (K, 3) (position, velocity, acceleration) and its ZMP (K,) for a ZMP
     reference p_ref (K,) sampled every T, per axis; the reference is held at its last
-    value beyond its end (the preview needs N samples ahead)."""
+    value beyond its end (the preview needs N samples ahead).
+
+    Kajita's preview servo: ``u_k = -Gi sum_i (p_i - ref_i) - Gx x_k - sum_j Gp_j
+    ref_(k+j)``, ``x_(k+1) = A x_k + B u_k``. The preview sums for every k at once (one
+    matrix-vector product on the reference's sliding windows), the recursion on Python
+    floats (numpy's per-call cost on 3-vectors was the walk's setup: 0.19 -> 0.05 s for
+    14 000 samples; the same CoM to 3e-14 m, rounding)."""
     K, N = len(p_ref), len(gains.Gp)
     ref = np.concatenate([p_ref, np.full(N, p_ref[-1])])
     x = np.array([p_ref[0], 0.0, 0.0]) if x0 is None else np.array(x0, dtype=float)
-    X = np.empty((K, 3))
-    P = np.empty(K)
+    preview = (sliding_window_view(ref[1:], N)[:K] @ gains.Gp).tolist()
+    (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = gains.A.tolist()
+    b0, b1, b2 = np.ravel(gains.B).tolist()
+    c0, c1, c2 = np.ravel(gains.C).tolist()
+    g0, g1, g2 = np.ravel(gains.Gx).tolist()
+    gi, refs = float(gains.Gi), ref.tolist()
+    x0_, x1, x2 = (float(v) for v in x)
+    rows: list[tuple[float, float, float]] = []
+    zmp: list[float] = []
     e_sum = 0.0
     for k in range(K):
-        X[k] = x
-        P[k] = gains.C @ x
-        e_sum += P[k] - ref[k]
-        u = -gains.Gi * e_sum - gains.Gx @ x - gains.Gp @ ref[k + 1 : k + 1 + N]
-        x = gains.A @ x + gains.B * u
-    return X, P
+        rows.append((x0_, x1, x2))
+        p = c0 * x0_ + c1 * x1 + c2 * x2
+        zmp.append(p)
+        e_sum += p - refs[k]
+        u = -gi * e_sum - (g0 * x0_ + g1 * x1 + g2 * x2) - preview[k]
+        x0_, x1, x2 = (
+            a00 * x0_ + a01 * x1 + a02 * x2 + b0 * u,
+            a10 * x0_ + a11 * x1 + a12 * x2 + b1 * u,
+            a20 * x0_ + a21 * x1 + a22 * x2 + b2 * u,
+        )
+    return np.array(rows).reshape(K, 3), np.array(zmp)
