@@ -60,6 +60,17 @@ def test_the_parity_compares_every_array(walked):
             out.log.arrays[key] = log
         assert not worse["agree"] and worse["worst_array"] == key
         assert worse["max_abs_diff"] == pytest.approx(1e-6, rel=1e-3)
+    kept = ref.log.arrays["contact_active"], out.log.arrays["contact_active"]
+    flags = kept[0].astype(bool)  # an array of flags: equal, or not at all
+    try:
+        ref.log.arrays["contact_active"] = out.log.arrays["contact_active"] = flags
+        assert bench.parity(ref, out)["agree"]
+        out.log.arrays["contact_active"] = ~flags
+        flipped = bench.parity(ref, out)
+    finally:
+        ref.log.arrays["contact_active"], out.log.arrays["contact_active"] = kept
+    assert not flipped["agree"] and flipped["worst_array"] == "contact_active"
+    assert flipped["max_abs_diff"] == float("inf")
 
 
 def test_bench_walk_reports_the_keys_and_exits_on_the_parity(walked, monkeypatch):

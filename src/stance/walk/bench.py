@@ -119,9 +119,9 @@ def parity(ref: Any, out: Any) -> dict[str, Any]:
     else:
         for key, a in ref.log.arrays.items():
             b = out.log[key]
-            if not np.issubdtype(a.dtype, np.number):
-                continue
-            if a.shape != b.shape or (np.isnan(a) != np.isnan(b)).any():
+            if not np.issubdtype(a.dtype, np.floating):  # flags, counts: equal or not
+                d = 0.0 if np.array_equal(a, b) else float("inf")
+            elif a.shape != b.shape or (np.isnan(a) != np.isnan(b)).any():
                 d = float("inf")
             else:
                 d = float(np.max(np.abs(np.nan_to_num(a) - np.nan_to_num(b)), initial=0.0))
