@@ -6,7 +6,8 @@ One log step of the MuJoCo engine is ``[mujoco] substeps`` calls of ``mj_step``,
 followed (``wrench = "mean"``) by the floor-on-foot wrenches of every sole contact
 (``mj_contactForce``, the contact frame, the moment about the foot's contact point); from
 Python that is a binding call per substep and per contact and a dozen numpy calls per
-substep, 10 x the cost of ``mj_step`` itself on the walk's scene. The library does them in
+substep, 3.3 x the cost of ``mj_step`` itself on the servo walk's scene (cProfile: 6.0 s
+against 1.8 s). The library does them in
 one call with the same operations in the same order (:func:`stance.engines.mujoco.
 floor_wrenches`'s, the contacts summed in MuJoCo's order); the engine's Python step is the
 reference (``--step python``) and ``tests/test_fast_mujoco_step.py`` holds them together.
