@@ -112,10 +112,10 @@ def add_step_argument(p: argparse.ArgumentParser) -> None:
         "--step",
         choices=("auto", "compiled", "python"),
         default="auto",
-        help="implementation of the loop: auto (default) runs our engine's loop compiled "
-        "where stance.fast is built and covers the run (torque actuation), and MuJoCo's "
-        "loop with the compiled law and substeps; compiled insists on the fused loop; "
-        "python runs every step in Python (the reference)",
+        help="implementation of the loop: auto (default) runs the whole loop compiled where "
+        "stance.fast is built and covers the run (our engine under torques, MuJoCo on the "
+        "servos), else MuJoCo's loop with the compiled law and substeps; compiled insists "
+        "on the fused loop; python runs every step in Python (the reference)",
     )
 
 

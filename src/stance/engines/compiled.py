@@ -94,11 +94,13 @@ class CompiledEngine:
         return rows, None if stop is None else (t, stop[0], stop[1])
 
     @staticmethod
-    def _phases(setup, recorder, cm: _lib.CompiledModel, A, res) -> None:
+    def _phases(setup, recorder, cm: _lib.CompiledModel, A, res, q0=None) -> None:
         """The phases the run entered, as the step-by-step loop records them
-        (Recorder.start_phase at each switch, from the state there)."""
+        (Recorder.start_phase at each switch, from the state there; at t = 0 from ``q0``,
+        the setup's if None)."""
         s, phases = setup.scenario, setup.plan.schedule.phases
-        recorder.start_phase(0.0, setup.initial_contacts().feet, setup.q0)
+        q0 = setup.q0 if q0 is None else q0
+        recorder.start_phase(0.0, setup.initial_contacts().feet, q0)
         for step, p in zip(cm.setup.switch_step, cm.setup.switch_phase, strict=True):
             if step > res.step:
                 break

@@ -13,13 +13,14 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 12  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 15  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
 # Status codes of the C++ side (enum Status).
 OK, NONFINITE_STATE, H_NOT_PD, NONFINITE_ACC, CONTACT_ERROR = 0, 1, 2, 3, 4
 RPY_SINGULAR, JTHETA_SINGULAR, QP_NOT_CONFIGURED = 5, 6, 7
+MUJOCO_FAILED, FELL = 8, 9  # the MuJoCo loop's (cpp/mujoco_loop.hpp)
 TRANSFERS = {"commanded": 0, "realized": 1, "direct": 2}
 LAWS = {"paper": 0, "inverse-dynamics": 1, "qp": 2}  # enum LawKind
 OBJECTIVES = {"task": 0, "joint": 1}  # SfQPConfig.objective
@@ -249,6 +250,33 @@ class _QPTick(C.Structure):
     ]
 
 
+class _MujocoServo(C.Structure):
+    _fields_ = [
+        ("substeps", C.c_int),
+        ("mean", C.c_int),
+        ("floor", C.c_int),
+        ("base_body", C.c_int),
+        ("foot_of", P_INT),
+        ("perm", P_INT),
+        ("joint_of", P_INT),
+        ("resolution", C.c_double),
+        ("margin", C.c_double),
+        ("slope", C.c_double),
+        ("punch", C.c_double),
+        ("torque_limit", C.c_double),
+        ("stall_torque", C.c_double),
+        ("backlash", C.c_double),
+        ("no_load_speed", C.c_double),
+        ("emf", P_DBL),
+        ("setpoint0", P_DBL),
+        ("goal", P_DBL),
+        ("speed", P_DBL),
+        ("pushing", P_INT),
+        ("push", P_DBL),
+        ("saturated", P_DBL),
+    ]
+
+
 # the structs of cpp/api.h in the order of sf_layout's ``which``
 STRUCTS: dict[str, type[C.Structure]] = {
     "SfModelSpec": _ModelSpec,
@@ -259,6 +287,7 @@ STRUCTS: dict[str, type[C.Structure]] = {
     "SfFoot": _Foot,
     "SfQPConfig": _QPConfig,
     "SfQPTick": _QPTick,
+    "SfMujocoServo": _MujocoServo,
 }
 
 
@@ -321,6 +350,16 @@ def declare(lib: C.CDLL) -> None:
     ]  # fmt: skip
     lib.sf_qp_replay.argtypes = [vp, i, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Result)]
     lib.sf_qp_profile.argtypes = [vp, d, P_DBL, P_DBL, i, P_DBL]
+    lib.sf_plan_ahead.argtypes = [
+        vp, i, P_DBL, P_INT, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL,
+        C.POINTER(_Result),
+    ]  # fmt: skip
+    lib.sf_mujoco_servo_new.restype = vp
+    lib.sf_mujoco_servo_new.argtypes = [vp, vp, vp, C.POINTER(_MujocoServo), C.POINTER(_Log)]
+    lib.sf_mujoco_servo_run.argtypes = [vp, i, C.POINTER(_Result)]
+    lib.sf_mujoco_servo_sole_contacts.argtypes = [vp]
+    lib.sf_mujoco_servo_free.argtypes = [vp]
+    lib.sf_mujoco_servo_free.restype = None
 
 
 def layout(lib: C.CDLL) -> dict[str, tuple[int, list[tuple[str, int, int]]]]:

@@ -341,6 +341,38 @@ class CompiledModel:
             key: int(getattr(out, key)) for key in keys
         }
 
+    def plan_ahead(
+        self, t: np.ndarray, active: np.ndarray, q0: np.ndarray, v0: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """PlannedReference.advance at m ticks in one call (cpp/plan_ahead.hpp): times t
+        (m,), active (m, k) flags of the plan's feet, from (q0, v0): Q (m + 1, nq) and V
+        (m + 1, nv) the plan's states, per tick TAU (m, nv), SIGMA (m, k), EXT (m, k), AT
+        (m, n) bool. Afterwards the stage calls see the contacts of the last tick."""
+        m, k = len(t), self.k
+        out = {
+            "Q": np.empty((m + 1, self.nq)),
+            "V": np.empty((m + 1, self.nv)),
+            "TAU": np.empty((m, self.nv)),
+            "SIGMA": np.empty((m, k)),
+            "EXT": np.empty((m, k)),
+            "AT": np.empty((m, self.nv - 6)),
+        }
+        res = _Result()
+        tc, ac, qc, vc = _d(t), _i(active), _d(q0), _d(v0)
+        st = self._lib.sf_plan_ahead(
+            self._h, m, _pd(tc), _pi(ac), _pd(qc), _pd(vc),
+            *(_pd(out[key]) for key in ("Q", "V", "TAU", "SIGMA", "EXT", "AT")), C.byref(res),
+        )  # fmt: skip
+        if st == QP_NOT_CONFIGURED:
+            raise UnsupportedError("compiled step: this model's law is not the QP law")
+        if st != OK:
+            raise kinematics_error(st, res.value)
+        last = active[-1] if m else None
+        if last is not None:
+            self.active = tuple(f for f, on in zip(self.setup.feet, last, strict=True) if on)
+        out["AT"] = out["AT"] > 0.5
+        return out
+
     def qp_replay(self, t: np.ndarray, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """The QP law at the states (t (n,), q (n, nq), v (n, nv)) in order, in one call, on
         the current contacts (a timing loop without a Python call per tick): tau (n, nv)."""

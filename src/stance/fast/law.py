@@ -60,6 +60,17 @@ class CompiledLaw:
         library, as this one is."""
         return CompiledLaw(self._setup, law, self._reference)
 
+    def plan_ahead(self, t: np.ndarray, feet: list[tuple[str, ...]], q0, v0) -> dict:
+        """The QP plan of :class:`stance.run.reference.PlannedReference` (this law its plan's)
+        at the ticks t (m,) with ``feet`` on the floor at each, from its (q0, v0), in one
+        call (:meth:`stance.fast._lib.CompiledModel.plan_ahead`): a foot joining the
+        contacts welded where the plan has it, as PlannedReference.advance does."""
+        active = np.array([[f in on for f in self.feet] for on in feet], dtype=int)
+        out = self._cm.plan_ahead(np.asarray(t, dtype=float), active.reshape(-1, len(self.feet)),
+                                  q0, v0)  # fmt: skip
+        self._welded = None  # the library's contacts are the last tick's now
+        return out
+
     def _weld(self, contacts) -> None:
         """The library's feet on the floor where ``contacts`` puts them (when it changed)."""
         if contacts is self._welded:

@@ -13,9 +13,12 @@
 //                       references as sampled in Python (WorldRefs)
 //   cpp/support.hpp     ZMP, convex hull, signed margin
 //   cpp/loop.hpp        the loop: contact schedule, law, step, log row, joint reference
+//   cpp/plan_ahead.hpp  a QP plan's joint reference run ahead (servo actuation)
 //   cpp/layout.hpp      the ABI's struct layout, checked against ctypes by a test
 //   cpp/mujoco_step.hpp MuJoCo's substeps and floor wrenches on the binding's own
 //                       mjModel / mjData (stance.engines.mujoco, libmujoco of the wheel)
+//   cpp/mujoco_loop.hpp the loop on MuJoCo under servo actuation: the servos, the
+//                       substeps, the log row; cpp/mujoco_api.hpp their C functions
 //   this file           the C functions (ctypes: stance/fast/_abi.py, _lib.py)
 //
 // Conventions are the Python code's (see stance.dynamics): Pinocchio q (quaternion
@@ -32,7 +35,7 @@
 #include "cpp/api.h"
 #include "cpp/layout.hpp"
 #include "cpp/loop.hpp"
-#include "cpp/mujoco_step.hpp"
+#include "cpp/plan_ahead.hpp"
 #include "cpp/profile.hpp"
 
 using sf::Sim;
@@ -57,6 +60,8 @@ namespace
   }
 } // namespace
 
+#include "cpp/mujoco_api.hpp" // the C functions of the MuJoCo side
+
 extern "C" {
 
 int sf_version()
@@ -64,8 +69,8 @@ int sf_version()
   return SF_ABI_VERSION;
 }
 
-// The layout of struct `which` (0..7: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
-// SfFoot, SfQPConfig, SfQPTick): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
+// The layout of struct `which` (0..8: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
+// SfFoot, SfQPConfig, SfQPTick, SfMujocoServo): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
 // field names "Name:field0,field1,..." into names (cap_names bytes). Returns the numbers
 // written, -1 for no such struct or too small a buffer.
 int sf_layout(int which, long long * out, int cap, char * names, int cap_names)
@@ -442,15 +447,16 @@ int sf_qp_profile(void * h, double t, const double * q, const double * v, int re
   return sf::qp_profile(*static_cast<Sim *>(h), t, q, v, reps, out);
 }
 
-// One log step of stance.engines.mujoco.MujocoEngine on MuJoCo's own model and data (the
-// Python binding's, by address) after qfrc_applied is set: see cpp/mujoco_step.hpp.
-// 0, or 1 when the first substep failed (the state is then the failed substep's).
-int sf_mujoco_step(const void * m, void * d, int substeps, int mean, int floor,
-                   const int * foot_of, const double * points, int k, double * W, int * counts,
-                   double * qacc, int * limited)
+// PlannedReference run ahead on the QP law of handle h (cpp/plan_ahead.hpp): m ticks at
+// t (m,), active (m, k) flags, from (q0, v0); the solver kept from the previous call.
+int sf_plan_ahead(void * h, int m, const double * t, const int * active, const double * q0,
+                  const double * v0, double * Q, double * V, double * TAU, double * SIGMA,
+                  double * EXT, double * AT, SfResult * res)
 {
-  return sf::mujoco_step(static_cast<const mjModel *>(m), static_cast<mjData *>(d), substeps,
-                         mean, floor, foot_of, points, k, W, counts, qacc, limited);
+  Sim & s = *static_cast<Sim *>(h);
+  if (s.law.kind != sf::QP || !s.qp)
+    return sf::QP_NOT_CONFIGURED;
+  return sf::plan_ahead(s, m, t, active, q0, v0, Q, V, TAU, SIGMA, EXT, AT, *res);
 }
 
 // stance.zmp.floor_support_margin of n rows in one call (the walk metrics' post-pass): see

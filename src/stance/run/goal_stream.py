@@ -127,6 +127,28 @@ class GoalStream:
         return goal, speed
 
 
+def held_goals(
+    stream: GoalStream | None, t: np.ndarray, file_goals: np.ndarray, moving_speed: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """What the servos hold at each time ``t`` (N,) [s], for file goals (N, n) [rad] at those
+    times: (goals (N, n) [rad], Moving Speeds (N, n) [rad/s]), :meth:`GoalStream.at` at every
+    row at once, with ``moving_speed`` (the robot file's, inf: none) where it gives no speed
+    (before the first row; :func:`stance.servo.advance_setpoint` uses it there). Without a
+    stream (a new goal every step) the file's goals at the robot file's Moving Speed."""
+    goals = np.array(file_goals, dtype=float)
+    speed = np.full(goals.shape, float(moving_speed))
+    if stream is None:
+        return goals, speed
+    k = np.floor((np.asarray(t) - stream.timing.delay) * stream.timing.rate + 1e-9)
+    k = np.minimum(k.astype(int), stream.rows_sent - 1)
+    on = np.flatnonzero(k >= 0)
+    speed[on] = math.inf
+    cols = np.asarray(stream.cols)
+    goals[np.ix_(on, cols)] = stream.goal_rad[k[on]]
+    speed[np.ix_(on, cols)] = stream.speed_rad[k[on]]
+    return goals, speed
+
+
 def goal_play(setup) -> tuple[BusTiming, float, np.ndarray]:
     """How a plan with the servos' feedforward is played: (the bus timing, the feedforward's
     smoothing [s], the goals' rate bound (n,) [rad/s]); see :func:`servo_goals`."""

@@ -38,6 +38,7 @@ from stance.engines.compiled import CompiledEngine
 from stance.engines.mujoco import MujocoEngine
 from stance.engines.native import NativeEngine
 from stance.errors import SimulationError
+from stance.fast.mujoco_servo import FusedMujocoEngine
 from stance.model.build import RobotModel
 from stance.run.actuation import Actuation
 from stance.run.events import Event, derive_events
@@ -52,6 +53,8 @@ from stance.scenario import Scenario
 
 STEPS = ("auto", "compiled", "python")
 ENGINES: dict[str, Any] = {"stance": NativeEngine, "mujoco": MujocoEngine}
+# the engine that runs the whole loop in the library, per scenario engine, where it applies
+FUSED: dict[str, Any] = {"stance": CompiledEngine, "mujoco": FusedMujocoEngine}
 
 
 @dataclass
@@ -77,14 +80,17 @@ def choose_engine(setup: Setup, law: Law, step: str, fused_ok: bool = True) -> E
     s = setup.scenario
     if step == "python":
         return ENGINES[s.engine].from_setup(setup)
-    reason = CompiledEngine.supports(setup)
+    fused = FUSED[s.engine]
+    reason = fused.supports(setup)
     if reason is None and not fused_ok:
         reason = "a per-step callback (on_step) needs the step-by-step loop"
     if reason is None:
-        built = CompiledEngine.unavailable_reason()
+        built = fused.unavailable_reason()
         if built is None:
-            ref = make_controller(setup, "realized", limit_dt=s.control_dt)
-            return CompiledEngine(setup, law, ref)
+            if fused is CompiledEngine:
+                ref = make_controller(setup, "realized", limit_dt=s.control_dt)
+                return CompiledEngine(setup, law, ref)
+            return fused(setup, law)
         if step == "compiled" or in_ci():
             raise SimulationError(f"compiled step: {built}")
     elif step == "compiled":
@@ -153,9 +159,13 @@ def closed_loop(
     every = int(round(s.control_dt / s.dt))
     rec = Recorder(setup, n_steps + 1)
     if isinstance(engine, FusedEngine) and on_step is None:
+        if hasattr(engine, "show_progress"):
+            engine.show_progress = progress
         rows, stop = engine.run_fused(setup, law, rec)
         end = None if stop is None else Event(*stop)
-        return finish(setup, rec, rows, end, wall0, "compiled", engine, {"law_step": "compiled"})
+        act = getattr(engine, "actuation", None)
+        items = {"law_step": "compiled"}
+        return finish(setup, rec, rows, end, wall0, "compiled", engine, items, act)
     contacts = setup.initial_contacts()
     engine.reset(setup.q0, np.zeros(robot.nv))
     engine.set_contacts(contacts)

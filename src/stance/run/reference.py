@@ -250,28 +250,58 @@ class ReplayedReference:
         dt: float,
         smooth: float = 0.0,
         speed: np.ndarray | None = None,
+        bulk: bool = True,
     ):
         """``ref`` at t = 0; ``schedule`` the contact schedule; ticks every ``every`` steps of
         ``dt`` [s] before step ``n_steps``; ``smooth`` [s] (0: none); ``speed`` (n,) [rad/s]:
-        the goals' rate bound (robot play's loaded speed), None: none."""
+        the goals' rate bound (robot play's loaded speed), None: none; ``bulk``: a plan on
+        the library's law runs all its ticks in one call (:meth:`_ahead`), else tick by
+        tick (the reference)."""
         m = -(-n_steps // every)  # the ticks the loop advances (rows 0, every, ... < n_steps)
         n, k = len(ref.joints), len(ref.sigma)
         self.joints_at = np.empty((m + 1, n))
         self.goals_at = np.empty((m + 1, n))
         self.sigma_at = np.empty((m + 1, k))
         self.ticks: list[Tick] = []
-        for i in range(m + 1):
-            self.joints_at[i], self.goals_at[i], self.sigma_at[i] = ref.joints, ref.goals, ref.sigma
-            if i < m:
-                t = i * every * dt
-                feet = schedule.phases[schedule.index_at(t, dt)].contacts
-                self.ticks.append(ref.advance(t, tuple(feet)))
+        times = [i * every * dt for i in range(m)]
+        feet = [tuple(schedule.phases[schedule.index_at(t, dt)].contacts) for t in times]
+        if bulk and isinstance(ref, PlannedReference) and hasattr(ref.law, "plan_ahead"):
+            self._ahead(ref, times, feet)
+        else:
+            for i in range(m + 1):
+                self.joints_at[i], self.goals_at[i] = ref.joints, ref.goals
+                self.sigma_at[i] = ref.sigma
+                if i < m:
+                    self.ticks.append(ref.advance(times[i], feet[i]))
         self.i = 0
         self.control_dt = every * dt
         if isinstance(ref, PlannedReference) and ref.servo is not None:  # the feedforward's
             self.goals_at = played_goals(
                 ref.robot, self.joints_at, self.goals_at, self.control_dt, smooth, speed
             )
+
+    def _ahead(self, ref: PlannedReference, times: list[float], feet: list) -> None:
+        """Every tick of ``ref`` in one library call (:meth:`stance.fast.law.CompiledLaw.
+        plan_ahead`), and what :meth:`PlannedReference.advance` makes of each: the joints,
+        the goals (the feedforward of the tick before), the legs' sigma_min and the ticks;
+        ``ref`` is left after the last tick."""
+        out = ref.law.plan_ahead(np.array(times), feet, ref.q, ref.v)
+        Q, V, TAU = out["Q"], out["V"], out["TAU"]
+        self.joints_at[:] = Q[:, 7:]
+        self.sigma_at[0] = ref.sigma
+        self.sigma_at[1:] = out["SIGMA"]
+        if ref.servo is None:
+            self.goals_at[:] = Q[:, 7:]
+        else:
+            offset = np.vstack(
+                [ref.offset, goal_offset(TAU[:, 6:] + ref.emf * V[:-1, 6:], ref.servo)]
+            )
+            self.goals_at[:] = np.clip(Q[:, 7:] + offset, ref.robot.lower, ref.robot.upper)
+            ref.offset = offset[-1].copy()
+        for i in range(len(times)):
+            self.ticks.append(Tick(out["SIGMA"][i].copy(), out["EXT"][i].copy(), out["AT"][i]))
+        ref.q, ref.v = Q[-1].copy(), V[-1].copy()
+        ref.sigma = self.sigma_at[-1].copy()
 
     def file(self, duration: float) -> tuple[np.ndarray, np.ndarray]:
         """(t (K,) [s], goals (K, n) [rad]) at the controller ticks up to ``duration``: the

@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 12
+#define SF_ABI_VERSION 15
 
 extern "C" {
 
@@ -183,6 +183,35 @@ struct SfQPTick // what one tick of the QP law found (sf_qp_law)
   int n_x, n_eq, n_in; // the QP's size: variables, equalities, inequality rows
   int iterations;    // proxsuite's
   int solver_status; // proxsuite's QPSolverOutput (0 PROXQP_SOLVED)
+};
+
+
+// A MuJoCo run under servo actuation in one loop (sf_mujoco_servo_new, cpp/mujoco_loop.hpp):
+// MuJoCo's side, the servos and the goals they hold at every row (made in Python, as
+// stance.run.goal_stream.GoalStream.at gives them). The arrays are read during the run,
+// not copied: the caller keeps them alive. N = n_steps + 1 rows, n joints.
+struct SfMujocoServo
+{
+  int substeps;               // mj_step calls a log step
+  int mean;                   // 1: the floor wrench is the substeps' mean, 0: the first's
+  int floor;                  // the floor's geom id
+  int base_body;              // the free joint's body (a push acts at its centre of mass)
+  const int * foot_of;        // (ngeom,) the foot (contact order) of each sole geom, -1
+  const int * perm;           // (n,) description index of MuJoCo's k-th joint (qpos 7 + k)
+  const int * joint_of;       // (njnt,) description index of MuJoCo joint id, -1: the free one
+  double resolution;          // [rad/tick] (stance.servo.ServoParams)
+  double margin, slope;       // [tick] the compliance margin and representative slope
+  double punch, torque_limit; // [-] fractions of the stall torque
+  double stall_torque;        // [N m]
+  double backlash;            // [rad] the gears' play (0: none)
+  double no_load_speed;       // [rad/s]
+  const double * emf;         // (n,) K_emf [N m s/rad]: the logged torque is drive - K_emf v
+  const double * setpoint0;   // (n,) the servos' set-points at t = 0 [rad]
+  const double * goal;        // (N, n) the goal each servo holds at row s [rad]
+  const double * speed;       // (N, n) its Moving Speed [rad/s] (inf: none)
+  const int * pushing;        // (N,) 1 where the push acts during step s
+  const double * push;        // (3,) [N] world axes
+  double * saturated;         // (N, n) out: 1 where the drive is at its saturation
 };
 
 } // extern "C"

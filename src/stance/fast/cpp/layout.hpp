@@ -100,6 +100,17 @@ namespace sf
         SF_F(SfQPTick, active), SF_F(SfQPTick, n_x), SF_F(SfQPTick, n_eq),
         SF_F(SfQPTick, n_in), SF_F(SfQPTick, iterations),
         SF_F(SfQPTick, solver_status)}},
+      {"SfMujocoServo", sizeof(SfMujocoServo),
+       {SF_F(SfMujocoServo, substeps), SF_F(SfMujocoServo, mean), SF_F(SfMujocoServo, floor),
+        SF_F(SfMujocoServo, base_body), SF_F(SfMujocoServo, foot_of),
+        SF_F(SfMujocoServo, perm), SF_F(SfMujocoServo, joint_of),
+        SF_F(SfMujocoServo, resolution), SF_F(SfMujocoServo, margin),
+        SF_F(SfMujocoServo, slope), SF_F(SfMujocoServo, punch),
+        SF_F(SfMujocoServo, torque_limit), SF_F(SfMujocoServo, stall_torque),
+        SF_F(SfMujocoServo, backlash), SF_F(SfMujocoServo, no_load_speed),
+        SF_F(SfMujocoServo, emf), SF_F(SfMujocoServo, setpoint0), SF_F(SfMujocoServo, goal),
+        SF_F(SfMujocoServo, speed), SF_F(SfMujocoServo, pushing), SF_F(SfMujocoServo, push),
+        SF_F(SfMujocoServo, saturated)}},
     };
     return all;
   }

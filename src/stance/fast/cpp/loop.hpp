@@ -157,8 +157,8 @@ namespace sf
 
     // stance.run.loop._switch at step `row`, then Recorder.start_phase: kept feet keep
     // their welds, a landing foot is welded where it is (on the floor plane, flat) and
-    // the impact changes v; its slip is measured from there.
-    int switch_to(int p, const Vec & q, Vec & v, int row)
+    // (`impacts`: our engine's) the impact changes v; its slip is measured from there.
+    int switch_to(int p, const Vec & q, Vec & v, int row, bool impacts = true)
     {
       const std::vector<int> & next = phase_active[p];
       std::vector<int> landing;
@@ -168,7 +168,7 @@ namespace sf
       for (int i : landing)
         dyn.target[i] = dyn.placed(i, q, floor_z);
       set_active(next);
-      if (!landing.empty())
+      if (impacts && !landing.empty())
       {
         Vec v_plus(nv), lam(dyn.m);
         const int st = impact(dyn, q, v, v_plus, lam);
@@ -252,14 +252,6 @@ namespace sf
                  SfLog & L) const
     {
       const int m = 6 * k;
-      L.t[row] = t;
-      Eigen::Map<Vec>(L.q + row * nq, nq) = q;
-      Eigen::Map<Vec>(L.v + row * nv, nv) = v;
-      Eigen::Map<Vec>(L.tau + row * nv, nv) = tau;
-      double * qp = L.q_paper + row * nv;
-      Eigen::Map<Vec3>(qp + 0) = matrix_to_rpy(quat_matrix(q.data() + 3, true));
-      Eigen::Map<Vec3>(qp + 3) = q.head<3>();
-      Eigen::Map<Vec>(qp + 6, n) = q.tail(n);
       Eigen::Map<Vec>(L.wrenches + row * m, m).setZero();
       Eigen::Map<Vec>(L.contact_err + row * m, m).setConstant(kNaN);
       Eigen::Map<Vec>(L.contact_vel + row * m, m).setConstant(kNaN);
@@ -274,9 +266,36 @@ namespace sf
         Eigen::Map<Vec>(L.impulse + row * m, m) = impulse;
       else
         Eigen::Map<Vec>(L.impulse + row * m, m).setZero();
-      const Vec2 zmp = zmp_contacts();
+      log_state(row, t, q, v, tau, cmd, zmp_contacts(), dyn.com(), L);
+      for (int i = 0; i < k; ++i)
+      {
+        const int ik = row * k + i;
+        L.ref_sigma_min[ik] = ref_sigma[i];
+        L.tick_sigma[ik] = L.tick_ext[ik] = kNaN;
+      }
+      Eigen::Map<Vec>(L.joint_ref + row * n, n) = qk.tail(n);
+      for (int j = 0; j < n; ++j) // held during this step (a joint arriving is held from the next)
+        L.limit_active[row * n + j] = dyn.held[j] != 0 ? 1.0 : 0.0;
+      std::fill(L.tick_limit + row * n, L.tick_limit + (row + 1) * n, 0.0);
+    }
+
+    // What Recorder.record makes of the state alone, for every engine: row `row`'s t, q,
+    // v, the torques, the ZMP (given) and its margin, the CoM (given), the torso, the
+    // phase, the command's per-foot terms, the legs' extensions and the soles' heights and
+    // slips, the law's status. Expects dyn.data's joint placements at q.
+    void log_state(int row, double t, const Vec & q, const Vec & v, const Vec & tau,
+                   const Command & cmd, const Vec2 & zmp, const Vec3 & com, SfLog & L) const
+    {
+      L.t[row] = t;
+      Eigen::Map<Vec>(L.q + row * nq, nq) = q;
+      Eigen::Map<Vec>(L.v + row * nv, nv) = v;
+      Eigen::Map<Vec>(L.tau + row * nv, nv) = tau;
+      double * qp = L.q_paper + row * nv;
+      Eigen::Map<Vec3>(qp + 0) = matrix_to_rpy(quat_matrix(q.data() + 3, true));
+      Eigen::Map<Vec3>(qp + 3) = q.head<3>();
+      Eigen::Map<Vec>(qp + 6, n) = q.tail(n);
       Eigen::Map<Vec2>(L.zmp + 2 * row) = zmp;
-      Eigen::Map<Vec3>(L.com + 3 * row) = dyn.com();
+      Eigen::Map<Vec3>(L.com + 3 * row) = com;
       L.zmp_margin[row] = signed_margin(zmp, poly);
       Eigen::Map<Vec3>(L.torso_pos + 3 * row) = q.head<3>();
       Eigen::Map<Vec3>(L.torso_rpy + 3 * row) = matrix_to_rpy(quat_matrix(q.data() + 3, false));
@@ -289,8 +308,6 @@ namespace sf
         std::copy(fc.error, fc.error + 6, L.foot_err + 6 * ik);
         L.sigma_min[ik] = fc.sigma_min;
         L.damping[ik] = fc.damping;
-        L.ref_sigma_min[ik] = ref_sigma[i];
-        L.tick_sigma[ik] = L.tick_ext[ik] = kNaN;
         L.contact_active[ik] = active[i] ? 1.0 : 0.0;
         const Data & d = dyn.data; // at q
         L.leg_extension[ik] = (d.oMi[ankle[i]].translation() - d.oMi[hip[i]].translation()).norm();
@@ -303,10 +320,6 @@ namespace sf
         }
         L.sole_slip[ik] = slip;
       }
-      Eigen::Map<Vec>(L.joint_ref + row * n, n) = qk.tail(n);
-      for (int j = 0; j < n; ++j) // held during this step (a joint arriving is held from the next)
-        L.limit_active[row * n + j] = dyn.held[j] != 0 ? 1.0 : 0.0;
-      std::fill(L.tick_limit + row * n, L.tick_limit + (row + 1) * n, 0.0);
       L.law_status[row] = law_status;
       L.law_active[row] = law_active;
     }

@@ -86,6 +86,8 @@ namespace sf
     RPY_SINGULAR = 5,    // matrix_to_rpy at |pitch| = 90 deg (raises in Python)
     JTHETA_SINGULAR = 6, // J_theta_inv at cos(pitch) = 0 (raises in Python)
     QP_NOT_CONFIGURED = 7, // a QP law run without sf_qp_configure
+    MUJOCO_FAILED = 8,     // MuJoCo's step failed (bad acceleration, a NaN state)
+    FELL = 9,              // a part other than a sole touches MuJoCo's floor
   };
 
   struct KinematicsFailure

@@ -1,0 +1,223 @@
+// The closed loop of stance.run.loop.closed_loop on MuJoCo under servo actuation, fused
+// (issue 26 item 2): per log step the phase switch of the contact schedule (the
+// controller's feet and the contact errors' welds; MuJoCo finds its own contacts), the
+// controller's command at a tick (for the log: in servo actuation no torque of the law is
+// applied), the servos (stance.servo.ServoBank.drive: the set-point moved towards the
+// goal at its Moving Speed, the compliance law on whole ticks, the gears' play) on the
+// goals the player's stream holds at that row, a push on the base, MuJoCo's substeps and
+// floor wrenches (mujoco_step.hpp), and the row Recorder.record makes, on MuJoCo's own
+// mjModel / mjData (the Python binding's, by address). The goals, the joint reference and
+// its ticks are made ahead in Python (the reference never reads the robot); the gearbox
+// friction is MuJoCo's frictionloss (MujocoEngine.joint_friction_applied). The Python
+// loop stays the reference (--step python); tests/test_fast_mujoco_servo.py holds them
+// together.
+#pragma once
+
+#include <mujoco/mujoco.h>
+
+#include <cmath>
+
+#include "api.h"
+#include "loop.hpp"
+#include "mujoco_step.hpp"
+
+namespace sf
+{
+  // stance.servo.ServoBank: the set-points and the gears' play, the compliance law.
+  struct ServoBank
+  {
+    int n;
+    double res, margin, slope, punch, lim, stall, backlash, omega0;
+    Vec setpoint, engaged, gap; // [rad], the sign the gears are engaged in (0: not yet), [rad]
+
+    ServoBank(const SfMujocoServo & c, int n_)
+    : n(n_), res(c.resolution), margin(c.margin), slope(c.slope)
+    , punch(std::min(c.punch, c.torque_limit)), lim(c.torque_limit), stall(c.stall_torque)
+    , backlash(c.backlash), omega0(c.no_load_speed)
+    , setpoint(Eigen::Map<const Vec>(c.setpoint0, n_)), engaged(Vec::Zero(n_)), gap(Vec::Zero(n_))
+    {}
+
+    // drive(goal, q, dt, speed): advance_setpoint, error_ticks, drive_torque, Backlash.
+    void drive(const double * goal, const double * speed, const Vec & qj, double dt, Vec & out)
+    {
+      for (int j = 0; j < n; ++j)
+      {
+        const double step = speed[j] * dt;
+        if (std::isinf(step))
+          setpoint[j] = goal[j];
+        else
+          setpoint[j] = setpoint[j] + std::min(std::max(goal[j] - setpoint[j], -step), step);
+        const double e = std::nearbyint(setpoint[j] / res) - std::nearbyint(qj[j] / res);
+        const double a = std::abs(e);
+        const double ramp = punch + (lim - punch) * (a - margin) / slope;
+        const double u = a <= margin ? 0.0 : (e > 0 ? 1.0 : -1.0) * std::min(lim, ramp);
+        out[j] = stall * u;
+      }
+      if (backlash <= 0)
+        return;
+      for (int j = 0; j < n; ++j)
+      {
+        const double s = out[j] > 0 ? 1.0 : (out[j] < 0 ? -1.0 : 0.0);
+        if (s != 0 && s != engaged[j])
+        {
+          if (engaged[j] != 0)
+            gap[j] = backlash;
+          engaged[j] = s;
+        }
+        if (gap[j] > 0)
+        {
+          gap[j] -= std::abs(out[j]) / stall * omega0 * dt;
+          out[j] = 0.0;
+        }
+      }
+    }
+  };
+
+  struct MujocoServoRun
+  {
+    Sim & sim;
+    const mjModel * m;
+    mjData * d;
+    SfMujocoServo c;
+    SfLog L;
+    ServoBank bank;
+    int n, k, s, sole_max;
+    std::size_t next;
+    bool pushing;
+    std::vector<int> foot_of, perm, joint_of, limited, counts;
+    Vec q, v, qj, vj, drive, tau, emf, zero;
+    std::vector<double> points, W, qacc;
+    Command cmd;
+
+    MujocoServoRun(Sim & sim_, const mjModel * m_, mjData * d_, const SfMujocoServo & c_,
+                   const SfLog & log)
+    : sim(sim_), m(m_), d(d_), c(c_), L(log), bank(c_, sim_.n), n(sim_.n), k(sim_.k), s(0)
+    , sole_max(0), next(0), pushing(false)
+    , foot_of(c_.foot_of, c_.foot_of + m_->ngeom), perm(c_.perm, c_.perm + sim_.n)
+    , joint_of(c_.joint_of, c_.joint_of + m_->njnt), limited(m_->njnt), counts(2)
+    , q(sim_.nq), v(sim_.nv), qj(sim_.n), vj(sim_.n), drive(sim_.n), tau(sim_.nv)
+    , emf(Eigen::Map<const Vec>(c_.emf, sim_.n)), zero(Vec::Zero(sim_.nv))
+    , points(3 * sim_.k), W(6 * sim_.k), qacc(m_->nv)
+    {
+      if (m->nq != sim.nq || m->nv != sim.nv || m->njnt != sim.n + 1)
+        throw std::invalid_argument("MuJoCo's model is not the robot's");
+      state();
+      sim.start(q); // the feet welded where they stood at t = 0, the polygon where they stand
+      sim.ctrl.command(0.0, q, v, 0, cmd, false, sim.active.data());
+    }
+
+    // stance.engines.mujoco.state: Pinocchio's (q, v) of MuJoCo's qpos, qvel.
+    void state()
+    {
+      const double * p = d->qpos;
+      const double nrm = std::sqrt(p[3] * p[3] + p[4] * p[4] + p[5] * p[5] + p[6] * p[6]);
+      q.head<3>() = Eigen::Map<const Vec3>(p);
+      q[3] = p[4] / nrm;
+      q[4] = p[5] / nrm;
+      q[5] = p[6] / nrm;
+      q[6] = p[3] / nrm;
+      const Mat3 R = Eigen::Quaterniond(q[6], q[3], q[4], q[5]).normalized().toRotationMatrix();
+      v.head<3>() = R.transpose() * Eigen::Map<const Vec3>(d->qvel);
+      v.segment<3>(3) = Eigen::Map<const Vec3>(d->qvel + 3);
+      for (int j = 0; j < n; ++j)
+      {
+        q[7 + perm[j]] = p[7 + j];
+        v[6 + perm[j]] = d->qvel[6 + j];
+      }
+    }
+
+    // Rows s .. to - 1 (or until the run stops): res.status OK while it goes on.
+    void run(int to, SfResult & res)
+    {
+      res.status = OK;
+      to = std::min(to, sim.n_steps + 1);
+      for (; s < to; ++s)
+      {
+        res.step = s;
+        const double t = s * sim.dt;
+        state();
+        const bool switched = next < sim.switch_step.size() && sim.switch_step[next] == s;
+        if (switched)
+          sim.switch_to(sim.switch_phase[next++], q, v, s, false);
+        if ((s % sim.every == 0 && s > 0) || switched)
+          sim.ctrl.command(t, q, v, 0, cmd, false, sim.active.data());
+        qj = q.tail(n);
+        vj = v.tail(n);
+        bank.drive(c.goal + (std::size_t)s * n, c.speed + (std::size_t)s * n, qj, sim.dt, drive);
+        const double top = lim_torque();
+        for (int j = 0; j < n; ++j)
+          c.saturated[(std::size_t)s * n + j] = std::abs(drive[j]) >= top ? 1.0 : 0.0;
+        if ((c.pushing[s] != 0) != pushing)
+        {
+          pushing = !pushing;
+          for (int a = 0; a < 3; ++a)
+            d->xfrc_applied[6 * c.base_body + a] = pushing ? c.push[a] : 0.0;
+        }
+        for (int i = 0; i < 6; ++i)
+          d->qfrc_applied[i] = 0.0;
+        for (int j = 0; j < n; ++j)
+          d->qfrc_applied[6 + j] = drive[perm[j]];
+        // the kinematics at (q, v): the contact points, the contact errors, the row's
+        pin::forwardKinematics(sim.model, sim.dyn.data, q, v, zero);
+        pin::computeJointJacobians(sim.model, sim.dyn.data);
+        sim.dyn.contact_terms(v);
+        for (int i = 0; i < k; ++i)
+          Eigen::Map<Vec3>(points.data() + 3 * i) =
+            sim.dyn.data.oMf[sim.dyn.frame[i]].translation();
+        if (mujoco_step(m, d, c.substeps, c.mean, c.floor, foot_of.data(), points.data(), k,
+                        W.data(), counts.data(), qacc.data(), limited.data()) != 0)
+        {
+          res.status = MUJOCO_FAILED;
+          return;
+        }
+        sole_max = std::max(sole_max, counts[0]);
+        tau.head<6>().setZero();
+        tau.tail(n) = drive - emf.cwiseProduct(vj);
+        log_row(t);
+        res.rows = s + 1;
+        if (counts[1] > 0)
+        {
+          res.status = FELL;
+          return;
+        }
+      }
+    }
+
+    double lim_torque() const
+    {
+      return bank.lim * bank.stall * (1 - 1e-12); // ServoParams.max_torque, as Actuation
+    }
+
+    // Recorder.record of row s: MuJoCo's wrenches on every foot, the contact errors of the
+    // feet the schedule has on the floor, the joints MuJoCo holds at a limit.
+    void log_row(double t)
+    {
+      const int mk = 6 * k;
+      Vec6 w = Vec6::Zero(); // zmp_from_contacts: the wrenches moved to the origin, summed
+      for (int i = 0; i < k; ++i)
+      {
+        const Vec3 f = Eigen::Map<const Vec3>(W.data() + 6 * i);
+        const Vec3 p = Eigen::Map<const Vec3>(points.data() + 3 * i);
+        w.head<3>() += f;
+        w.tail<3>() += Eigen::Map<const Vec3>(W.data() + 6 * i + 3) + p.cross(f);
+      }
+      double * Wr = L.wrenches + (std::size_t)s * mk;
+      std::copy(W.begin(), W.end(), Wr);
+      Eigen::Map<Vec>(L.contact_err + (std::size_t)s * mk, mk).setConstant(kNaN);
+      Eigen::Map<Vec>(L.contact_vel + (std::size_t)s * mk, mk).setConstant(kNaN);
+      const Dynamics & dyn = sim.dyn;
+      for (int j = 0; j < (int)dyn.act.size(); ++j)
+      {
+        const std::size_t o = (std::size_t)s * mk + 6 * dyn.act[j];
+        Eigen::Map<Vec6>(L.contact_err + o) = dyn.ec.segment<6>(6 * j);
+        Eigen::Map<Vec6>(L.contact_vel + o) = dyn.vc.segment<6>(6 * j);
+      }
+      sim.log_state(s, t, q, v, tau, cmd, zmp_from_wrench(w, sim.floor_z), dyn.com(), L);
+      double * lim = L.limit_active + (std::size_t)s * n;
+      std::fill(lim, lim + n, 0.0);
+      for (int j = 0; j < m->njnt; ++j)
+        if (limited[j] && joint_of[j] >= 0)
+          lim[joint_of[j]] = 1.0;
+    }
+  };
+} // namespace sf
