@@ -243,15 +243,22 @@ def test_rpy_singularity_raises_the_same_kinematics_error(robot, paper, compiled
 # ----------------------------------------------------------------------- scope, fallback
 
 
-@pytest.mark.parametrize(
-    "override",
-    [{"engine": "mujoco"}, {"actuation": "servo"}],
-)
-def test_what_is_not_compiled_says_so(robot, paper, override):
+def test_what_is_not_compiled_says_so(robot, paper):
+    """Our engine's compiled loop runs torques only: on the servos it says so."""
+    servo = paper.with_overrides(actuation="servo")
     with pytest.raises(UnsupportedError, match="not compiled"):
-        compiled_model(paper.with_overrides(**override), robot)
+        compiled_model(servo, robot)
     with pytest.raises(UnsupportedError, match="not compiled"):
-        sim.simulate(paper.with_overrides(duration=0.01, **override), robot, step="compiled")
+        sim.simulate(servo.with_overrides(duration=0.01), robot, step="compiled")
+
+
+def test_mujoco_is_not_our_engines_loop_but_compiles_its_own(robot, paper):
+    """MuJoCo is not our engine's compiled loop; ``--step compiled`` runs MuJoCo's own
+    (stance.fast.mujoco_loop, tests/test_fast_mujoco_loop.py)."""
+    s = paper.with_overrides(engine="mujoco", duration=0.01)
+    with pytest.raises(UnsupportedError, match="not compiled"):
+        compiled_model(s, robot)
+    assert sim.simulate(s, robot, step="compiled").summary["step"] == "compiled"
 
 
 def test_a_walk_is_not_compiled(robot):

@@ -85,8 +85,8 @@ class Engine(Protocol):
 
 @runtime_checkable
 class FusedEngine(Protocol):
-    """An engine that runs the whole closed loop itself (the compiled one), filling the
-    same log the step-by-step loop would."""
+    """An engine that runs the whole closed loop itself (our engine's compiled loop,
+    MuJoCo's in the library), filling the same log the step-by-step loop would."""
 
     def run_fused(
         self, setup: Any, law: Any, recorder: Any

@@ -250,8 +250,9 @@ class _QPTick(C.Structure):
     ]
 
 
-class _MujocoServo(C.Structure):
+class _MujocoLoop(C.Structure):
     _fields_ = [
+        ("torque", C.c_int),
         ("substeps", C.c_int),
         ("mean", C.c_int),
         ("floor", C.c_int),
@@ -259,6 +260,10 @@ class _MujocoServo(C.Structure):
         ("foot_of", P_INT),
         ("perm", P_INT),
         ("joint_of", P_INT),
+        ("pushing", P_INT),
+        ("push", P_DBL),
+        ("q_ref0", P_DBL),
+        ("q_before", P_DBL),
         ("resolution", C.c_double),
         ("margin", C.c_double),
         ("slope", C.c_double),
@@ -271,8 +276,6 @@ class _MujocoServo(C.Structure):
         ("setpoint0", P_DBL),
         ("goal", P_DBL),
         ("speed", P_DBL),
-        ("pushing", P_INT),
-        ("push", P_DBL),
         ("saturated", P_DBL),
     ]
 
@@ -287,7 +290,7 @@ STRUCTS: dict[str, type[C.Structure]] = {
     "SfFoot": _Foot,
     "SfQPConfig": _QPConfig,
     "SfQPTick": _QPTick,
-    "SfMujocoServo": _MujocoServo,
+    "SfMujocoLoop": _MujocoLoop,
 }
 
 
@@ -354,12 +357,12 @@ def declare(lib: C.CDLL) -> None:
         vp, i, P_DBL, P_INT, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL,
         C.POINTER(_Result),
     ]  # fmt: skip
-    lib.sf_mujoco_servo_new.restype = vp
-    lib.sf_mujoco_servo_new.argtypes = [vp, vp, vp, C.POINTER(_MujocoServo), C.POINTER(_Log)]
-    lib.sf_mujoco_servo_run.argtypes = [vp, i, C.POINTER(_Result)]
-    lib.sf_mujoco_servo_sole_contacts.argtypes = [vp]
-    lib.sf_mujoco_servo_free.argtypes = [vp]
-    lib.sf_mujoco_servo_free.restype = None
+    lib.sf_mujoco_loop_new.restype = vp
+    lib.sf_mujoco_loop_new.argtypes = [vp, vp, vp, C.POINTER(_MujocoLoop), C.POINTER(_Log)]
+    lib.sf_mujoco_loop_run.argtypes = [vp, i, C.POINTER(_Result)]
+    lib.sf_mujoco_loop_sole_contacts.argtypes = [vp]
+    lib.sf_mujoco_loop_free.argtypes = [vp]
+    lib.sf_mujoco_loop_free.restype = None
 
 
 def layout(lib: C.CDLL) -> dict[str, tuple[int, list[tuple[str, int, int]]]]:

@@ -17,8 +17,8 @@
 //   cpp/layout.hpp      the ABI's struct layout, checked against ctypes by a test
 //   cpp/mujoco_step.hpp MuJoCo's substeps and floor wrenches on the binding's own
 //                       mjModel / mjData (stance.engines.mujoco, libmujoco of the wheel)
-//   cpp/mujoco_loop.hpp the loop on MuJoCo under servo actuation: the servos, the
-//                       substeps, the log row; cpp/mujoco_api.hpp their C functions
+//   cpp/mujoco_loop.hpp the loop on MuJoCo: the servos or the law, the substeps, the log
+//                       row; cpp/mujoco_api.hpp the MuJoCo side's C functions
 //   this file           the C functions (ctypes: stance/fast/_abi.py, _lib.py)
 //
 // Conventions are the Python code's (see stance.dynamics): Pinocchio q (quaternion
@@ -70,7 +70,7 @@ int sf_version()
 }
 
 // The layout of struct `which` (0..8: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
-// SfFoot, SfQPConfig, SfQPTick, SfMujocoServo): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
+// SfFoot, SfQPConfig, SfQPTick, SfMujocoLoop): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
 // field names "Name:field0,field1,..." into names (cap_names bytes). Returns the numbers
 // written, -1 for no such struct or too small a buffer.
 int sf_layout(int which, long long * out, int cap, char * names, int cap_names)

@@ -16,9 +16,10 @@ Per step ``dt`` of the log (``k = 0 .. N``, ``t = k dt``):
 
 A step the engine cannot take ends the run before its row ("divergence"); a row the
 engine flags (constraint error beyond ``max_contact_error``, a fall) ends it after its row.
-Before t = 0 the engine may settle its contacts (``Engine.settle``). An engine that fuses the whole loop (the
-compiled one) fills the same log instead; the events and the summary are then made from
-the log, the same way for every engine.
+Before t = 0 the engine may settle its contacts (``Engine.settle``). An engine that fuses
+the whole loop (:data:`FUSED`: our engine's compiled loop, MuJoCo's in the library) fills
+the same log instead; the events and the summary are then made from the log, the same way
+for every engine.
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ from stance.engines.compiled import CompiledEngine
 from stance.engines.mujoco import MujocoEngine
 from stance.engines.native import NativeEngine
 from stance.errors import SimulationError
-from stance.fast.mujoco_servo import FusedMujocoEngine
+from stance.fast.mujoco_loop import FusedMujocoEngine
 from stance.model.build import RobotModel
 from stance.run.actuation import Actuation
 from stance.run.events import Event, derive_events
@@ -71,10 +72,11 @@ def in_ci() -> bool:
 
 
 def choose_engine(setup: Setup, law: Law, step: str, fused_ok: bool = True) -> Engine:
-    """The engine for ``setup``: its scenario's, compiled where ``step`` asks for it (or, for
-    ``auto``, where it applies and is built; in CI an ``auto`` that applies but cannot run
-    is an error). MuJoCo in the step-by-step loop takes its substeps in one C call where
-    the library is built, unless ``step`` is 'python' (the summary's ``mujoco_substeps``)."""
+    """The engine for ``setup``: its scenario's, the one that fuses its whole loop
+    (:data:`FUSED`) where ``step`` asks for it (or, for ``auto``, where it applies and is
+    built; in CI an ``auto`` that applies but cannot run is an error). MuJoCo in the
+    step-by-step loop takes its substeps in one C call where the library is built, unless
+    ``step`` is 'python' (the summary's ``mujoco_substeps``)."""
     if step not in STEPS:
         raise ValueError(f"step {step!r}; valid: {', '.join(STEPS)}")
     s = setup.scenario

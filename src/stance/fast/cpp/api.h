@@ -186,12 +186,14 @@ struct SfQPTick // what one tick of the QP law found (sf_qp_law)
 };
 
 
-// A MuJoCo run under servo actuation in one loop (sf_mujoco_servo_new, cpp/mujoco_loop.hpp):
-// MuJoCo's side, the servos and the goals they hold at every row (made in Python, as
-// stance.run.goal_stream.GoalStream.at gives them). The arrays are read during the run,
-// not copied: the caller keeps them alive. N = n_steps + 1 rows, n joints.
-struct SfMujocoServo
+// A MuJoCo run in one loop (sf_mujoco_loop_new, cpp/mujoco_loop.hpp): MuJoCo's side, and
+// either the servos with the goals they hold at every row (made in Python, as
+// stance.run.goal_stream.GoalStream.at gives them) or the law's torques and its joint
+// reference. The arrays are read during the run, not copied: the caller keeps them alive.
+// N = n_steps + 1 rows, n joints.
+struct SfMujocoLoop
 {
+  int torque;                 // 1: the law's torques (torque actuation), 0: the servos
   int substeps;               // mj_step calls a log step
   int mean;                   // 1: the floor wrench is the substeps' mean, 0: the first's
   int floor;                  // the floor's geom id
@@ -199,6 +201,13 @@ struct SfMujocoServo
   const int * foot_of;        // (ngeom,) the foot (contact order) of each sole geom, -1
   const int * perm;           // (n,) description index of MuJoCo's k-th joint (qpos 7 + k)
   const int * joint_of;       // (njnt,) description index of MuJoCo joint id, -1: the free one
+  const int * pushing;        // (N,) 1 where the push acts during step s
+  const double * push;        // (3,) [N] world axes
+  // torque actuation
+  const double * q_ref0;      // (nq,) the joint reference's start (the setup's q0)
+  const double * q_before;    // (nq,) the state before the contacts settled (the law ran
+                              // there first), null where they did not
+  // servo actuation
   double resolution;          // [rad/tick] (stance.servo.ServoParams)
   double margin, slope;       // [tick] the compliance margin and representative slope
   double punch, torque_limit; // [-] fractions of the stall torque
@@ -209,8 +218,6 @@ struct SfMujocoServo
   const double * setpoint0;   // (n,) the servos' set-points at t = 0 [rad]
   const double * goal;        // (N, n) the goal each servo holds at row s [rad]
   const double * speed;       // (N, n) its Moving Speed [rad/s] (inf: none)
-  const int * pushing;        // (N,) 1 where the push acts during step s
-  const double * push;        // (3,) [N] world axes
   double * saturated;         // (N, n) out: 1 where the drive is at its saturation
 };
 

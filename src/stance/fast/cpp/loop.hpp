@@ -60,6 +60,8 @@ namespace sf
     Vec impulse;                    // (6k) of the last touch-down, contact order
     int impulse_row;
     Vec wq, wv, wt, wqn, wvn; // the C functions' work vectors: no allocation per call
+    Vec wqk;                  // kinematic_tick's
+    Command kin;              // kinematic_tick's command
     // the QP law (law kind QP): its QP, whose solve is also the joint reference's
     std::unique_ptr<QPLaw> qp;
     int law_status, law_active; // the last tick's (the log's law_status, law_active)
@@ -77,7 +79,7 @@ namespace sf
     , switch_step(c.switch_step, c.switch_step + c.n_switches)
     , switch_phase(c.switch_phase, c.switch_phase + c.n_switches)
     , impulse(Vec::Zero(6 * c.nfeet)), impulse_row(-1)
-    , wq(nq), wv(nv), wt(nv), wqn(nq), wvn(nv)
+    , wq(nq), wv(nv), wt(nv), wqn(nq), wvn(nv), wqk(nq)
     , law_status(0), law_active(0)
     {
       for (int i = 0; i < k; ++i)
@@ -267,6 +269,15 @@ namespace sf
       else
         Eigen::Map<Vec>(L.impulse + row * m, m).setZero();
       log_state(row, t, q, v, tau, cmd, zmp_contacts(), dyn.com(), L);
+      log_reference(row, qk, ref_sigma, L);
+      for (int j = 0; j < n; ++j) // held during this step (a joint arriving is held from the next)
+        L.limit_active[row * n + j] = dyn.held[j] != 0 ? 1.0 : 0.0;
+    }
+
+    // The joint reference's part of row `row`: its joints, its legs' sigma_min, no tick yet.
+    void log_reference(int row, const Vec & qk, const std::vector<double> & ref_sigma,
+                       SfLog & L) const
+    {
       for (int i = 0; i < k; ++i)
       {
         const int ik = row * k + i;
@@ -274,9 +285,27 @@ namespace sf
         L.tick_sigma[ik] = L.tick_ext[ik] = kNaN;
       }
       Eigen::Map<Vec>(L.joint_ref + row * n, n) = qk.tail(n);
-      for (int j = 0; j < n; ++j) // held during this step (a joint arriving is held from the next)
-        L.limit_active[row * n + j] = dyn.held[j] != 0 ? 1.0 : 0.0;
       std::fill(L.tick_limit + row * n, L.tick_limit + (row + 1) * n, 0.0);
+    }
+
+    // JointReference.advance at a controller tick at row s (t = s dt): the kinematic
+    // reference (qk, vk) integrated one control period on the active feet, its ticks
+    // logged.
+    void kinematic_tick(double t, int s, Vec & qk, Vec & vk, std::vector<double> & ref_sigma,
+                        SfLog & L)
+    {
+      ctrl.command(t, qk, vk, 1, kin, ctrl.limit_dt > 0, active.data());
+      for (int i = 0; i < k; ++i)
+      {
+        ref_sigma[i] = kin.feet[i].sigma_min;
+        L.tick_sigma[s * k + i] = kin.feet[i].sigma_min;
+        L.tick_ext[s * k + i] = ctrl.extension(hip[i], ankle[i]);
+      }
+      vk.tail(n) += kin.u * control_dt;
+      pin::integrate(model, qk, vk * control_dt, wqk);
+      qk.swap(wqk);
+      if (ctrl.limit_dt > 0)
+        saturate(qk, vk, L.tick_limit + s * n);
     }
 
     // What Recorder.record makes of the state alone, for every engine: row `row`'s t, q,
@@ -361,8 +390,8 @@ namespace sf
         return;
       }
       Vec q = Eigen::Map<const Vec>(q0, nq), v = Vec::Zero(nv);
-      Vec qk = q, vk = Vec::Zero(nv), q_next(nq), v_next(nv), tau(nv), qk_next(nq);
-      Command cmd, kin;
+      Vec qk = q, vk = Vec::Zero(nv), q_next(nq), v_next(nv), tau(nv);
+      Command cmd;
       start(q);
       bool shared = control(0.0, q, v, cmd, tau);
       std::vector<double> ref_sigma(k);
@@ -442,18 +471,7 @@ namespace sf
         v.swap(v_next);
         if (s % every == 0 && law.kind != QP) // the joint reference, at the controller rate
         {
-          ctrl.command(t, qk, vk, 1, kin, ctrl.limit_dt > 0, active.data());
-          for (int i = 0; i < k; ++i)
-          {
-            ref_sigma[i] = kin.feet[i].sigma_min;
-            L.tick_sigma[s * k + i] = kin.feet[i].sigma_min;
-            L.tick_ext[s * k + i] = ctrl.extension(hip[i], ankle[i]);
-          }
-          vk.tail(n) += kin.u * control_dt;
-          pin::integrate(model, qk, vk * control_dt, qk_next);
-          qk.swap(qk_next);
-          if (ctrl.limit_dt > 0)
-            saturate(qk, vk, L.tick_limit + s * n);
+          kinematic_tick(t, s, qk, vk, ref_sigma, L);
           lap(3);
         }
       }

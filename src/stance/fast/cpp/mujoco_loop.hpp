@@ -1,16 +1,20 @@
-// The closed loop of stance.run.loop.closed_loop on MuJoCo under servo actuation, fused
-// (issue 26 item 2): per log step the phase switch of the contact schedule (the
-// controller's feet and the contact errors' welds; MuJoCo finds its own contacts), the
-// controller's command at a tick (for the log: in servo actuation no torque of the law is
-// applied), the servos (stance.servo.ServoBank.drive: the set-point moved towards the
-// goal at its Moving Speed, the compliance law on whole ticks, the gears' play) on the
-// goals the player's stream holds at that row, a push on the base, MuJoCo's substeps and
-// floor wrenches (mujoco_step.hpp), and the row Recorder.record makes, on MuJoCo's own
-// mjModel / mjData (the Python binding's, by address). The goals, the joint reference and
-// its ticks are made ahead in Python (the reference never reads the robot); the gearbox
-// friction is MuJoCo's frictionloss (MujocoEngine.joint_friction_applied). The Python
-// loop stays the reference (--step python); tests/test_fast_mujoco_servo.py holds them
-// together.
+// The closed loop of stance.run.loop.closed_loop on MuJoCo, fused (issue 26 item 2): per
+// log step the phase switch of the contact schedule (the controller's feet and the contact
+// errors' welds; MuJoCo finds its own contacts), what drives the joints, a push on the
+// base, MuJoCo's substeps and floor wrenches (mujoco_step.hpp) and the row
+// Recorder.record makes, on MuJoCo's own mjModel / mjData (the Python binding's, by
+// address). What drives the joints:
+// * servo actuation: the controller's command at a tick for the log (no torque of the law
+//   is applied) and the servos (stance.servo.ServoBank.drive: the set-point moved towards
+//   the goal at its Moving Speed, the compliance law on whole ticks, the gears' play) on
+//   the goals the player's stream holds at that row; the goals, the joint reference and
+//   its ticks are made ahead in Python (the reference never reads the robot);
+// * torque actuation: the law at a tick and at a switch (Sim::control, held between
+//   ticks), and its joint reference after the row: under the QP law its own solve
+//   integrated (Sim::solved_tick), else the kinematic one (Sim::kinematic_tick).
+// The gearbox friction is MuJoCo's frictionloss (MujocoEngine.joint_friction_applied). The
+// Python loop stays the reference (--step python, or a per-step callback);
+// tests/test_fast_mujoco_loop.py holds them together.
 #pragma once
 
 #include <mujoco/mujoco.h>
@@ -30,11 +34,12 @@ namespace sf
     double res, margin, slope, punch, lim, stall, backlash, omega0;
     Vec setpoint, engaged, gap; // [rad], the sign the gears are engaged in (0: not yet), [rad]
 
-    ServoBank(const SfMujocoServo & c, int n_)
+    ServoBank(const SfMujocoLoop & c, int n_)
     : n(n_), res(c.resolution), margin(c.margin), slope(c.slope)
     , punch(std::min(c.punch, c.torque_limit)), lim(c.torque_limit), stall(c.stall_torque)
     , backlash(c.backlash), omega0(c.no_load_speed)
-    , setpoint(Eigen::Map<const Vec>(c.setpoint0, n_)), engaged(Vec::Zero(n_)), gap(Vec::Zero(n_))
+    , setpoint(c.setpoint0 ? Vec(Eigen::Map<const Vec>(c.setpoint0, n_)) : Vec::Zero(n_))
+    , engaged(Vec::Zero(n_)), gap(Vec::Zero(n_))
     {}
 
     // drive(goal, q, dt, speed): advance_setpoint, error_ticks, drive_torque, Backlash.
@@ -73,12 +78,12 @@ namespace sf
     }
   };
 
-  struct MujocoServoRun
+  struct MujocoLoop
   {
     Sim & sim;
     const mjModel * m;
     mjData * d;
-    SfMujocoServo c;
+    SfMujocoLoop c;
     SfLog L;
     ServoBank bank;
     int n, k, s, sole_max;
@@ -88,22 +93,49 @@ namespace sf
     Vec q, v, qj, vj, drive, tau, emf, zero;
     std::vector<double> points, W, qacc;
     Command cmd;
+    Vec qk, vk, tau_law;           // torque actuation: the joint reference, the law's torques
+    std::vector<double> ref_sigma; // its legs' sigma_min
 
-    MujocoServoRun(Sim & sim_, const mjModel * m_, mjData * d_, const SfMujocoServo & c_,
+    MujocoLoop(Sim & sim_, const mjModel * m_, mjData * d_, const SfMujocoLoop & c_,
                    const SfLog & log)
     : sim(sim_), m(m_), d(d_), c(c_), L(log), bank(c_, sim_.n), n(sim_.n), k(sim_.k), s(0)
     , sole_max(0), next(0), pushing(false)
     , foot_of(c_.foot_of, c_.foot_of + m_->ngeom), perm(c_.perm, c_.perm + sim_.n)
     , joint_of(c_.joint_of, c_.joint_of + m_->njnt), limited(m_->njnt), counts(2)
     , q(sim_.nq), v(sim_.nv), qj(sim_.n), vj(sim_.n), drive(sim_.n), tau(sim_.nv)
-    , emf(Eigen::Map<const Vec>(c_.emf, sim_.n)), zero(Vec::Zero(sim_.nv))
+    , emf(c_.emf ? Vec(Eigen::Map<const Vec>(c_.emf, sim_.n)) : Vec::Zero(sim_.n))
+    , zero(Vec::Zero(sim_.nv))
     , points(3 * sim_.k), W(6 * sim_.k), qacc(m_->nv)
+    , qk(sim_.nq), vk(Vec::Zero(sim_.nv)), tau_law(Vec::Zero(sim_.nv)), ref_sigma(sim_.k)
     {
       if (m->nq != sim.nq || m->nv != sim.nv || m->njnt != sim.n + 1)
         throw std::invalid_argument("MuJoCo's model is not the robot's");
+      if (c.torque && ((sim.law.kind == QP && !sim.qp) || c.q_ref0 == nullptr))
+        throw std::invalid_argument("torque actuation: the QP law or the reference's start");
+      if (!c.torque && (c.goal == nullptr || c.speed == nullptr || c.saturated == nullptr))
+        throw std::invalid_argument("servo actuation: the goals or the saturation's log");
       state();
       sim.start(q); // the feet welded where they stood at t = 0, the polygon where they stand
-      sim.ctrl.command(0.0, q, v, 0, cmd, false, sim.active.data());
+      if (!c.torque)
+      {
+        sim.ctrl.command(0.0, q, v, 0, cmd, false, sim.active.data());
+        return;
+      }
+      // the closed loop's start: the law at t = 0 (before the contacts settled, where they
+      // did: its sigma_min starts the joint reference), then at the state the run starts
+      qk = Eigen::Map<const Vec>(c.q_ref0, sim.nq);
+      if (c.q_before != nullptr)
+        sim.control(0.0, Eigen::Map<const Vec>(c.q_before, sim.nq), zero, cmd, tau_law);
+      for (int i = 0; i < k; ++i)
+        ref_sigma[i] = cmd.feet.empty() ? 0.0 : cmd.feet[i].sigma_min;
+      sim.control(0.0, q, v, cmd, tau_law);
+      if (c.q_before == nullptr)
+        for (int i = 0; i < k; ++i)
+          ref_sigma[i] = cmd.feet[i].sigma_min;
+      std::fill(L.plan_tau, L.plan_tau + (std::size_t)(sim.n_steps + 1) * n, kNaN);
+      std::fill(L.plan_v, L.plan_v + (std::size_t)(sim.n_steps + 1) * n, kNaN);
+      if (sim.law.kind == QP) // SolvedReference at t = 0: the feedforward of the first solve
+        sim.log_plan(0, v, tau_law, L);
     }
 
     // stance.engines.mujoco.state: Pinocchio's (q, v) of MuJoCo's qpos, qvel.
@@ -139,14 +171,19 @@ namespace sf
         const bool switched = next < sim.switch_step.size() && sim.switch_step[next] == s;
         if (switched)
           sim.switch_to(sim.switch_phase[next++], q, v, s, false);
-        if ((s % sim.every == 0 && s > 0) || switched)
-          sim.ctrl.command(t, q, v, 0, cmd, false, sim.active.data());
-        qj = q.tail(n);
-        vj = v.tail(n);
-        bank.drive(c.goal + (std::size_t)s * n, c.speed + (std::size_t)s * n, qj, sim.dt, drive);
-        const double top = lim_torque();
-        for (int j = 0; j < n; ++j)
-          c.saturated[(std::size_t)s * n + j] = std::abs(drive[j]) >= top ? 1.0 : 0.0;
+        const bool tick = (s % sim.every == 0 && s > 0) || switched;
+        if (c.torque)
+        {
+          if (tick)
+            sim.control(t, q, v, cmd, tau_law);
+          drive = tau_law.tail(n);
+        }
+        else
+        {
+          if (tick)
+            sim.ctrl.command(t, q, v, 0, cmd, false, sim.active.data());
+          servos(s);
+        }
         if ((c.pushing[s] != 0) != pushing)
         {
           pushing = !pushing;
@@ -171,8 +208,13 @@ namespace sf
           return;
         }
         sole_max = std::max(sole_max, counts[0]);
-        tau.head<6>().setZero();
-        tau.tail(n) = drive - emf.cwiseProduct(vj);
+        if (c.torque)
+          tau = tau_law;
+        else
+        {
+          tau.head<6>().setZero();
+          tau.tail(n) = drive - emf.cwiseProduct(vj);
+        }
         log_row(t);
         res.rows = s + 1;
         if (counts[1] > 0)
@@ -180,12 +222,25 @@ namespace sf
           res.status = FELL;
           return;
         }
+        if (c.torque && s < sim.n_steps && s % sim.every == 0) // the joint reference's tick
+        {
+          if (sim.law.kind == QP)
+            sim.solved_tick(q, v, tau_law, cmd, qk, vk, ref_sigma, L, s);
+          else
+            sim.kinematic_tick(t, s, qk, vk, ref_sigma, L);
+        }
       }
     }
 
-    double lim_torque() const
+    // The servos on the goals of row s: the drive (n,), their saturation logged.
+    void servos(int s)
     {
-      return bank.lim * bank.stall * (1 - 1e-12); // ServoParams.max_torque, as Actuation
+      qj = q.tail(n);
+      vj = v.tail(n);
+      bank.drive(c.goal + (std::size_t)s * n, c.speed + (std::size_t)s * n, qj, sim.dt, drive);
+      const double top = bank.lim * bank.stall * (1 - 1e-12); // ServoParams.max_torque
+      for (int j = 0; j < n; ++j)
+        c.saturated[(std::size_t)s * n + j] = std::abs(drive[j]) >= top ? 1.0 : 0.0;
     }
 
     // Recorder.record of row s: MuJoCo's wrenches on every foot, the contact errors of the
@@ -213,6 +268,8 @@ namespace sf
         Eigen::Map<Vec6>(L.contact_vel + o) = dyn.vc.segment<6>(6 * j);
       }
       sim.log_state(s, t, q, v, tau, cmd, zmp_from_wrench(w, sim.floor_z), dyn.com(), L);
+      if (c.torque)
+        sim.log_reference(s, qk, ref_sigma, L);
       double * lim = L.limit_active + (std::size_t)s * n;
       std::fill(lim, lim + n, 0.0);
       for (int j = 0; j < m->njnt; ++j)

@@ -1,6 +1,5 @@
-"""MuJoCo under servo actuation with the whole loop in the library (issue 26 item 2:
-stance.fast.mujoco_servo, cpp/mujoco_loop.hpp) against MuJoCo's step-by-step loop, the
-reference.
+"""MuJoCo with the whole loop in the library (issue 26 item 2: stance.fast.mujoco_loop,
+cpp/mujoco_loop.hpp) against MuJoCo's step-by-step loop, the reference.
 
 The peer is the step-by-step loop as it runs where the library is built (a per-step
 callback keeps a run there): the compiled law for the controller and the plan, MuJoCo's
@@ -12,6 +11,12 @@ norm or a C sum of squares: an ulp), hence v (R^T qvel), the logged torques (dri
 v), the kinematics and the ZMP; ``TOL`` is 1e-12 (rad, m, N, N m: a few hundred ulps of
 the largest quantities, ~10 N). The centroidal ZMP is a finite difference of momenta over
 dt = 1 ms, which multiplies those ulps by 1e3 over the normal force: ``CENTROIDAL_TOL``.
+
+Under torques the law reads the state, so those ulps of q and v reach the torques and
+MuJoCo's physics: the runs agree to ``TORQUE_TOL`` (1e-10, rad, m, N, N m, the bar the
+compiled law in MuJoCo's loop meets against the Python law for the same reason,
+tests/test_fast_law.py; measured on the QP walk's 1.6 s: 1.5e-14 rad on q, 5.4e-13 N m on
+the torques, 1.1e-11 N on the wrenches) instead of to the bit, and the flags equal.
 """
 
 from __future__ import annotations
@@ -26,7 +31,9 @@ from stance.walk.bench import SERVO, walk_scenario
 
 TOL = 1e-12  # see the module docstring
 CENTROIDAL_TOL = 1e-9  # [m] zmp_centroidal: TOL / dt over the normal force, with margin
-EXACT = ("servo_goal", "joint_ref", "servo_saturated", "phase", "contact_active")
+TORQUE_TOL = 1e-10  # under torques (see the module docstring)
+EXACT = ("servo_goal", "joint_ref", "servo_saturated")
+FLAGS = ("phase", "contact_active", "limit_active", "law_status", "ref_at_limit")
 
 
 @pytest.fixture(autouse=True)
@@ -44,6 +51,11 @@ CASES = {
     ),
     "pushed-walk-falls": lambda: walk_scenario(2, **SERVO).with_overrides(
         duration=1.2, push_time=0.3, push_duration=0.05, push_impulse=(0.0, 1.0, 0.0)
+    ),
+    "torque-walk-qp": lambda: walk_scenario(2, engine="mujoco").with_overrides(duration=1.6),
+    "torque-paper": lambda: load_scenario().with_overrides(engine="mujoco", duration=0.5),
+    "torque-inverse-dynamics-unsettled": lambda: load_scenario().with_overrides(
+        engine="mujoco", law="inverse-dynamics", duration=0.5, mj_settle=False
     ),
 }
 
@@ -69,11 +81,12 @@ def test_every_array_equals_the_step_by_step_loop(runs):
     for key, a in ref.log.arrays.items():
         b = out.log[key]
         assert b.shape == a.shape, key
-        if key in EXACT:
+        torque = name.startswith("torque")
+        if key in EXACT and not torque or key in FLAGS:
             np.testing.assert_array_equal(b, a, err_msg=f"{name}: {key}")
             continue
         np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=f"{name}: {key}")
-        tol = CENTROIDAL_TOL if key == "zmp_centroidal" else TOL
+        tol = CENTROIDAL_TOL if key == "zmp_centroidal" else TORQUE_TOL if torque else TOL
         np.testing.assert_allclose(np.nan_to_num(b), np.nan_to_num(a), rtol=0, atol=tol,
                                    err_msg=f"{name}: {key}")  # fmt: skip
 
@@ -81,26 +94,27 @@ def test_every_array_equals_the_step_by_step_loop(runs):
 def test_events_meta_and_summary_equal_the_step_by_step_loop(runs):
     name, ref, out = runs
     assert [e.as_dict() for e in out.events] == [e.as_dict() for e in ref.events], name
+    tol = TORQUE_TOL if name.startswith("torque") else TOL
     assert out.log.meta.keys() == ref.log.meta.keys()
     for key, val in ref.log.meta.items():
-        _close(out.log.meta[key], val, f"meta.{key}")
+        _close(out.log.meta[key], val, f"meta.{key}", tol)
     for key, val in ref.summary.items():
         if key not in ("wall_time_s", "step"):
-            _close(out.summary[key], val, key)
+            _close(out.summary[key], val, key, tol)
 
 
-def _close(got, want, key) -> None:
-    """Equal, floats to TOL (a polygon's vertices, the ZMP's extremes)."""
+def _close(got, want, key, tol: float) -> None:
+    """Equal, floats to ``tol`` (a polygon's vertices, the ZMP's extremes)."""
     if isinstance(want, dict):
         assert got.keys() == want.keys(), key
         for k, x in want.items():
-            _close(got[k], x, f"{key}.{k}")
+            _close(got[k], x, f"{key}.{k}", tol)
     elif isinstance(want, list | tuple):
         assert len(got) == len(want), key
         for x, y in zip(got, want, strict=True):
-            _close(x, y, key)
+            _close(x, y, key, tol)
     elif isinstance(want, float):
-        assert got == pytest.approx(want, rel=0, abs=TOL, nan_ok=True), key
+        assert got == pytest.approx(want, rel=0, abs=tol, nan_ok=True), key
     else:
         assert got == want, key
 
@@ -120,6 +134,10 @@ def test_the_cases_cover_what_they_claim(runs):
         assert np.isfinite(log["ref_tick_sigma"]).any()  # the reference's ticks were filled
     goals = out.summary.get("servo_goals", {})
     assert (goals.get("rate_hz") == 0) == (name == "walk-goal-every-step"), goals
+    if name == "torque-walk-qp":  # the QP plan's servo goals, its feedforward on the joints
+        assert np.abs(log["servo_goal"] - log["joint_ref"]).max() > 1e-3
+        assert goals.get("played") is False
+    assert ("settle" in out.summary) == (not name.endswith("unsettled"))
 
 
 def test_held_goals_is_the_stream_at_every_row():
