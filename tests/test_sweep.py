@@ -178,7 +178,9 @@ def test_failed_runs_are_rows_with_their_failure(tmp_path, capsys):
     assert main(argv) == 1  # a run failed: exit 1, and its row says why
     df = read_results(out)
     assert df["status"].tolist() == ["ok", "error"]
-    assert "is not compiled" in df["error"][1] and pd.isna(df["error"][0])
+    # the paper's motion in 0.1 s is too fast for the servos' goals at the player's 38 Hz
+    # (stance.run.goal_stream: its resampling would leave the file's path)
+    assert "servo goals at 38 Hz" in df["error"][1] and pd.isna(df["error"][0])
     assert df["completed"][0] and pd.isna(df["completed"][1])
     assert "1 run failed" in capsys.readouterr().err
 

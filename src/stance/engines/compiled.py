@@ -1,12 +1,11 @@
 """The compiled engine (:mod:`stance.fast`): our engine (the constrained dynamics, feet
 welded by the contact schedule, touch-down impacts) in C++, and the whole closed loop fused
 in one call where it applies (:func:`stance.fast.run.unsupported`: our engine with its
-joint limits, torque actuation, the paper's law, inverse dynamics or the QP law, any plan
-of eq. (5) profiles, any contact schedule).
+joint limits, torque or servo actuation, the paper's law, inverse dynamics or the QP law,
+any plan of eq. (5) profiles, any contact schedule).
 
-It fills the same log as the step-by-step loop (every array of :mod:`stance.runlog`); the
-arrays it does not compute are those that its supported setups fix (recorded in
-:data:`FIXED_ARRAYS`, with the reason). Step by step (:meth:`CompiledEngine.step`,
+It fills the same log as the step-by-step loop (every array of :mod:`stance.runlog`). Step
+by step (:meth:`CompiledEngine.step`,
 :meth:`CompiledEngine.set_contacts`) it is :class:`~stance.engines.native.NativeEngine`'s
 step and impact, for the per-stage parity tests.
 """
@@ -20,14 +19,11 @@ import pinocchio as pin
 
 from stance.engines import native
 from stance.engines.base import StepFailed, StepOutput
-from stance.fast import _abi, _lib, walk
+from stance.fast import _abi, _lib, servo_plan, walk
 from stance.fast import library as fast
 from stance.fast.run import failure, make_qp_setup, make_run_setup, unsupported
 
 # array -> (value it has in every setup the compiled loop supports, why)
-FIXED_ARRAYS = {
-    "servo_saturated": (0.0, "torque actuation: no servo"),
-}
 RENAMED = {"tick_sigma": "ref_tick_sigma", "tick_ext": "ref_tick_extension"}
 RENAMED |= {"tick_limit": "ref_at_limit"}
 
@@ -48,6 +44,7 @@ class CompiledEngine:
         self.q, self.v = setup.q0.copy(), np.zeros(setup.robot.nv)
         self.contacts: Any = None
         self._summary: dict[str, Any] = {}
+        self.actuation: Any = None  # on the servos: their Actuation (the meta's servo torque)
 
     @staticmethod
     def supports(setup) -> str | None:
@@ -69,21 +66,33 @@ class CompiledEngine:
 
     def run_fused(self, setup, law, recorder) -> tuple[int, tuple[float, str, str] | None]:
         """The whole loop in one call into ``recorder``'s arrays: (rows, ending) with ending
-        (t [s], event kind, message) when the run stopped early."""
+        (t [s], event kind, message) when the run stopped early. On the servos the library's
+        law (:class:`stance.fast.law.CompiledLaw`) gives the command at t = 0 and plans the
+        goals, made ahead (:mod:`stance.fast.servo_plan`), as in the step-by-step loop."""
         s = setup.scenario
         cm = self.model()
-        A, res = cm.run(setup.q0)
+        sp = None
+        if s.actuation == "servo":
+            from stance.fast.law import CompiledLaw
+
+            claw = CompiledLaw(setup, law, self.reference)
+            sp = servo_plan.prepare(setup, claw, self.state(), lambda: None, coulomb=True)
+            self.actuation = sp.act
+            A, res = cm.run(setup.q0, servos=sp.struct)
+        else:
+            A, res = cm.run(setup.q0)
         if res.status in (_abi.RPY_SINGULAR, _abi.JTHETA_SINGULAR):
             raise _abi.kinematics_error(res.status, res.value)
         rows = res.rows
         for key, val in A.items():
             if key not in _abi.PLAN_KEYS:  # the servo goals' (stance.fast.walk)
                 recorder.A[RENAMED.get(key, key)][:rows] = val[:rows]
-        for key, (value, _) in FIXED_ARRAYS.items():
-            recorder.A[key][:rows] = value
         if setup.plan.references is not None:  # a walk (stance.fast.walk)
             recorder.A["torso_ref"][:rows] = walk.torso_ref(setup, rows)
-        goals = walk.servo_goals(setup, A, rows) if rows else None
+        if sp is not None:  # the servos' goals, the reference made ahead
+            sp.fill(recorder, rows, res.step)
+            self._summary = sp.summary
+        goals = walk.servo_goals(setup, A, rows) if rows and sp is None else None
         if goals is not None:
             recorder.A["servo_goal"][:rows] = goals[0]
             recorder.goals_recorded = True

@@ -250,6 +250,26 @@ class _QPTick(C.Structure):
     ]
 
 
+class _Servos(C.Structure):
+    _fields_ = [
+        ("resolution", C.c_double),
+        ("margin", C.c_double),
+        ("slope", C.c_double),
+        ("punch", C.c_double),
+        ("torque_limit", C.c_double),
+        ("stall_torque", C.c_double),
+        ("backlash", C.c_double),
+        ("no_load_speed", C.c_double),
+        ("friction", C.c_double),
+        ("inertia", P_DBL),
+        ("emf", P_DBL),
+        ("setpoint0", P_DBL),
+        ("goal", P_DBL),
+        ("speed", P_DBL),
+        ("saturated", P_DBL),
+    ]
+
+
 class _MujocoLoop(C.Structure):
     _fields_ = [
         ("torque", C.c_int),
@@ -264,19 +284,7 @@ class _MujocoLoop(C.Structure):
         ("push", P_DBL),
         ("q_ref0", P_DBL),
         ("q_before", P_DBL),
-        ("resolution", C.c_double),
-        ("margin", C.c_double),
-        ("slope", C.c_double),
-        ("punch", C.c_double),
-        ("torque_limit", C.c_double),
-        ("stall_torque", C.c_double),
-        ("backlash", C.c_double),
-        ("no_load_speed", C.c_double),
-        ("emf", P_DBL),
-        ("setpoint0", P_DBL),
-        ("goal", P_DBL),
-        ("speed", P_DBL),
-        ("saturated", P_DBL),
+        ("servos", C.POINTER(_Servos)),
     ]
 
 
@@ -290,6 +298,7 @@ STRUCTS: dict[str, type[C.Structure]] = {
     "SfFoot": _Foot,
     "SfQPConfig": _QPConfig,
     "SfQPTick": _QPTick,
+    "SfServos": _Servos,
     "SfMujocoLoop": _MujocoLoop,
 }
 
@@ -353,6 +362,13 @@ def declare(lib: C.CDLL) -> None:
     ]  # fmt: skip
     lib.sf_qp_replay.argtypes = [vp, i, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Result)]
     lib.sf_qp_profile.argtypes = [vp, d, P_DBL, P_DBL, i, P_DBL]
+    lib.sf_run_servos.argtypes = [
+        vp,
+        P_DBL,
+        C.POINTER(_Servos),
+        C.POINTER(_Log),
+        C.POINTER(_Result),
+    ]
     lib.sf_plan_ahead.argtypes = [
         vp, i, P_DBL, P_INT, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL,
         C.POINTER(_Result),

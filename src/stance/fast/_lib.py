@@ -176,13 +176,15 @@ class CompiledModel:
         q0: np.ndarray,
         arrays: dict[str, np.ndarray] | None = None,
         stages: np.ndarray | None = None,
+        servos: Any = None,
     ) -> tuple[dict[str, np.ndarray], _Result]:
         """The whole closed loop from q0 (v0 = 0): the log arrays (N rows) and the result.
 
         ``arrays``: the dict of a previous run to write into again (no allocation);
         ``stages`` (5,): add the ns spent in the law, the step, the log, the joint
-        reference and the loop (timed run). Afterwards the stage calls see the contacts
-        the run ended with."""
+        reference and the loop (timed run); ``servos``: servo actuation, their goals
+        (an ``SfServos``, :mod:`stance.fast.servo_plan`; no stage times then). Afterwards
+        the stage calls see the contacts the run ended with."""
         N = self.setup.n_steps + 1
         if arrays is None:
             arrays = {
@@ -191,6 +193,11 @@ class CompiledModel:
         log = _Log(**{key: _pd(a) for key, a in arrays.items()})
         res = _Result()
         q0c = _d(q0)
+        if servos is not None:
+            if self._lib.sf_run_servos(self._h, _pd(q0c), C.byref(servos), C.byref(log),
+                                       C.byref(res)) == -1:  # fmt: skip
+                raise UnsupportedError("compiled step: the servos have no goals")
+            return arrays, res
         st = None if stages is None else _pd(stages)
         self._lib.sf_run(self._h, _pd(q0c), C.byref(log), C.byref(res), st)
         return arrays, res

@@ -36,16 +36,14 @@ from stance.engines.base import StepFailed
 from stance.engines.compiled import RENAMED, CompiledEngine
 from stance.engines.mujoco import MujocoEngine, _check, _foot_of
 from stance.errors import SimulationError
-from stance.fast import _abi
+from stance.fast import _abi, servo_plan
 from stance.fast import library as fast
 from stance.fast import walk as fwalk
 from stance.fast.law import CompiledLaw, law_unsupported
 from stance.model.export import mj_permutation
 from stance.run.actuation import Actuation
-from stance.run.goal_stream import held_goals, servo_goals
 from stance.run.progress import Progress
-from stance.run.reference import ReplayedReference
-from stance.run.setup import make_controller, make_reference
+from stance.run.setup import make_controller
 
 CHUNK = 500  # rows a call: the progress bar's grain (a call is a few tens of ms)
 # the log arrays the library's MuJoCo loop writes into (by the Recorder's names: RENAMED;
@@ -113,53 +111,16 @@ class FusedMujocoEngine(MujocoEngine):
         return self.state()[0]
 
     def _servo_run(self, setup, recorder, contacts):
-        """Servo actuation: the reference and the goals made ahead, the loop, the rows the
-        reference fills in (as the step-by-step loop records them)."""
-        s, robot = setup.scenario, setup.robot
-        n_steps = int(round(s.duration / s.dt))
-        every = int(round(s.control_dt / s.dt))
-        N = n_steps + 1
-        act = Actuation(robot, self.law, setup.q0, s.dt, setup.joint_damping, True, False)
-        self.actuation = act
-        q, v = self.state()
-        out = act.control(0.0, q, v, contacts)
-        sigma0 = np.array([out.command.feet[f].sigma_min for f in setup.feet])
-        ref = make_reference(setup, sigma0, contacts, self.law)
-        stream, ref, stream_info = servo_goals(setup, ref, n_steps, every)
-        if not isinstance(ref, ReplayedReference):  # it never reads the robot: run it ahead,
-            # tick by tick as the step-by-step loop advances it (the same goals to the bit)
-            ref = ReplayedReference(ref, setup.plan.schedule, n_steps, every, s.dt, bulk=False)
-        q_start = self._settle()
-        tick = -(-np.arange(N) // every)  # the reference's ticks before row k
-        t = np.arange(N) * s.dt
-        goal, speed = held_goals(stream, t, ref.goals_at[tick], act.params.moving_speed)
-        p = act.params
-        servo = dict(
-            resolution=p.resolution,
-            margin=float(p.margin),
-            slope=float(p.slope),
-            punch=p.punch,
-            torque_limit=p.torque_limit,
-            stall_torque=p.stall_torque,
-            backlash=p.backlash,
-            no_load_speed=p.no_load_speed,
-        )
-        saturated = np.zeros((N, robot.n_joints))
-        arrays = dict(emf=act.kemf, setpoint0=act.bank.setpoint, goal=goal, speed=speed)
-        rows, res = self._loop(setup, recorder, 0, servo, arrays, saturated)
-        A = recorder.A
-        A["servo_saturated"][:rows] = saturated[:rows]
-        A["joint_ref"][:rows] = ref.joints_at[tick[:rows]]
-        A["ref_sigma_min"][:rows] = ref.sigma_at[tick[:rows]]
-        A["servo_goal"][:rows] = ref.goals_at[tick[:rows]]
-        recorder.goals_recorded = True
-        for i, tk in enumerate(ref.ticks):  # Recorder.record_tick: after the row, if it goes on
-            if i * every >= res.step:
-                break
-            recorder.record_tick(i * every, tk)
-        if stream_info is not None:
-            self._fused["servo_goals"] = stream_info
-        return rows, res, q_start
+        """Servo actuation: the reference and the goals made ahead (stance.fast.servo_plan),
+        the loop, the rows the reference fills in (as the step-by-step loop records them)."""
+        q_start = []
+        sp = servo_plan.prepare(setup, self.law, self.state(),
+                                lambda: q_start.append(self._settle()), coulomb=False)  # fmt: skip
+        self.actuation = sp.act
+        rows, res = self._loop(setup, recorder, 0, {"servos": C.pointer(sp.struct)})
+        sp.fill(recorder, rows, res.step)
+        self._fused |= sp.summary
+        return rows, res, q_start[0]
 
     def _torque_run(self, setup, recorder):
         """Torque actuation: the law and its joint reference in the library; a QP plan's
@@ -170,7 +131,7 @@ class FusedMujocoEngine(MujocoEngine):
         q_start = self._settle()
         plan = {key: np.full((N, n), np.nan) for key in _abi.PLAN_KEYS}
         arrays = {"q_ref0": setup.q0} | ({"q_before": q_before} if self._fused else {})
-        rows, res = self._loop(setup, recorder, 1, {}, arrays, None, plan)
+        rows, res = self._loop(setup, recorder, 1, arrays, plan)
         goals = fwalk.servo_goals(setup, recorder.A | plan, rows) if rows else None
         if goals is not None:
             recorder.A["servo_goal"][:rows] = goals[0]
@@ -179,9 +140,10 @@ class FusedMujocoEngine(MujocoEngine):
                 self._fused["servo_goals"] = goals[1]
         return rows, res, q_start
 
-    def _loop(self, setup, recorder, torque: int, numbers, arrays, saturated, plan=None):
-        """The library's loop over every row: (rows logged, its SfResult: the status, the
-        step it stopped at or the last step taken)."""
+    def _loop(self, setup, recorder, torque: int, fields: dict, plan=None):
+        """The library's loop over every row (``fields``: SfMujocoLoop's arrays by name, or
+        its servos): (rows logged, its SfResult: the status, the step it stopped at or the
+        last step taken)."""
         s = setup.scenario
         lib = fast._library()
         assert lib is not None
@@ -212,9 +174,7 @@ class FusedMujocoEngine(MujocoEngine):
             joint_of=arr(joint_of, True),
             pushing=arr(pushing.astype(int), True),
             push=arr(push),
-            saturated=None if saturated is None else _abi._pd(saturated),
-            **numbers,
-            **{key: arr(val) for key, val in arrays.items()},
+            **{key: val if key == "servos" else arr(val) for key, val in fields.items()},
         )
         A = recorder.A | (plan or {})
         log = _abi._Log(**{key: _abi._pd(A[RENAMED.get(key, key)]) for key in LOG_ROWS if

@@ -3,7 +3,8 @@ arrays of :class:`~stance.fast.setup.RunSetup` (handed to the library once), and
 compiled loop covers (:func:`unsupported`).
 
 Compiled: our engine (feet welded by the contact schedule, touch-down impacts, joints held
-at the robot file's limits as :mod:`stance.joint_limits` holds them), torque actuation, the
+at the robot file's limits as :mod:`stance.joint_limits` holds them), torque actuation or
+the servos on goals made ahead (:mod:`stance.fast.servo_plan`), the
 paper's law (eq. 12), the inverse-dynamics law (with the plan's load shares and the damping
 feedforward) and the QP law (its settings as :class:`~stance.fast.setup.QPSetup`,
 :func:`make_qp_setup`; its joint reference its own solve integrated, one QP a tick), any plan made of eq. (5)
@@ -11,8 +12,9 @@ profiles (time-shifted, per axis) for the torso and for each foot, any contact s
 legs of six joints; under the QP law, a walk's world references (``Plan.references``: the
 controller's foot references, the QP's CoM and world swing-foot tasks), sampled where the
 law runs (:mod:`stance.fast.walk`), and its plan's servo feedforward.
-Not compiled: world references under another law, MuJoCo, servo actuation, a law whose
-controller respects joint limits, a load share other than the plan's.
+Not compiled here: world references under another law, MuJoCo (its own loop:
+:mod:`stance.fast.mujoco_loop`), a push on the torso, a law whose controller respects joint
+limits, a load share other than the plan's.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from stance.fast.setup import QPSetup, RunSetup
 from stance.fast.walk import reference_tables
 from stance.zmp import sole_corners_world
 
-SUPPORTED = {"engine": "stance", "actuation": "torque"}
+SUPPORTED = {"engine": ("stance",), "actuation": ("torque", "servo")}
 
 
 def unsupported(setup) -> str | None:
@@ -36,8 +38,10 @@ def unsupported(setup) -> str | None:
         return f"law {s.law!r} is not compiled; valid: {', '.join(LAWS)} (use the Python path)"
     for name, valid in SUPPORTED.items():
         value = getattr(s, name)
-        if value != valid:
-            return f"{name} {value!r} is not compiled; valid: {valid!r} (use the Python path)"
+        if value not in valid:
+            return (
+                f"{name} {value!r} is not compiled; valid: {', '.join(valid)} (use the Python path)"
+            )
     if any(s.push_impulse):
         return "a push on the torso ([push]) is not compiled"
     return _plan_unsupported(setup)

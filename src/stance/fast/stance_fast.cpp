@@ -69,8 +69,8 @@ int sf_version()
   return SF_ABI_VERSION;
 }
 
-// The layout of struct `which` (0..8: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
-// SfFoot, SfQPConfig, SfQPTick, SfMujocoLoop): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
+// The layout of struct `which` (0..9: SfModelSpec, SfConfig, SfLog, SfResult, SfDynamics,
+// SfFoot, SfQPConfig, SfQPTick, SfServos, SfMujocoLoop): out = [sizeof, n_fields, offset_0, size_0, ...] (at most cap numbers) and its
 // field names "Name:field0,field1,..." into names (cap_names bytes). Returns the numbers
 // written, -1 for no such struct or too small a buffer.
 int sf_layout(int which, long long * out, int cap, char * names, int cap_names)
@@ -142,6 +142,29 @@ int sf_run(void * h, const double * q0, SfLog * log, SfResult * res, double * st
   catch (const sf::KinematicsFailure & e)
   {
     return fail(e, res);
+  }
+  return res->status;
+}
+
+// The loop of sf_run under servo actuation (`servos`: their goals at every row, made
+// ahead; cpp/servo_bank.hpp). Returns as sf_run, -1 for servos without goals.
+int sf_run_servos(void * h, const double * q0, const SfServos * servos, SfLog * log,
+                  SfResult * res)
+{
+  Sim & s = *static_cast<Sim *>(h);
+  res->value = 0.0;
+  try
+  {
+    sf::ServoDrive drive(*servos, s.n);
+    s.run(q0, *log, *res, nullptr, &drive);
+  }
+  catch (const sf::KinematicsFailure & e)
+  {
+    return fail(e, res);
+  }
+  catch (const std::invalid_argument &)
+  {
+    return -1;
   }
   return res->status;
 }

@@ -186,11 +186,30 @@ struct SfQPTick // what one tick of the QP law found (sf_qp_law)
 };
 
 
+// The servos of a run on them (stance.servo.ServoParams and what they hold): the library's
+// loops read the goals and write the saturation as they go; the caller keeps the arrays
+// alive. N = n_steps + 1 rows, n joints.
+struct SfServos
+{
+  double resolution;          // [rad/tick]
+  double margin, slope;       // [tick] the compliance margin and representative slope
+  double punch, torque_limit; // [-] fractions of the stall torque
+  double stall_torque;        // [N m]
+  double backlash;            // [rad] the gears' play (0: none)
+  double no_load_speed;       // [rad/s]
+  double friction;            // [N m] the gearbox friction the loop applies (0: the engine's)
+  const double * inertia;     // (n,) [kg m^2] its cap: stop the joint within a step, no more
+  const double * emf;         // (n,) K_emf [N m s/rad]: the logged torque is drive - K_emf v
+  const double * setpoint0;   // (n,) the servos' set-points at t = 0 [rad]
+  const double * goal;        // (N, n) the goal each servo holds at row s [rad]
+  const double * speed;       // (N, n) its Moving Speed [rad/s] (inf: none)
+  double * saturated;         // (N, n) out: 1 where the drive is at its saturation
+};
+
 // A MuJoCo run in one loop (sf_mujoco_loop_new, cpp/mujoco_loop.hpp): MuJoCo's side, and
-// either the servos with the goals they hold at every row (made in Python, as
-// stance.run.goal_stream.GoalStream.at gives them) or the law's torques and its joint
-// reference. The arrays are read during the run, not copied: the caller keeps them alive.
-// N = n_steps + 1 rows, n joints.
+// either the servos (goals made in Python, as stance.run.goal_stream.GoalStream.at gives
+// them) or the law's torques and its joint reference. The arrays are read during the run,
+// not copied: the caller keeps them alive.
 struct SfMujocoLoop
 {
   int torque;                 // 1: the law's torques (torque actuation), 0: the servos
@@ -203,22 +222,10 @@ struct SfMujocoLoop
   const int * joint_of;       // (njnt,) description index of MuJoCo joint id, -1: the free one
   const int * pushing;        // (N,) 1 where the push acts during step s
   const double * push;        // (3,) [N] world axes
-  // torque actuation
-  const double * q_ref0;      // (nq,) the joint reference's start (the setup's q0)
-  const double * q_before;    // (nq,) the state before the contacts settled (the law ran
-                              // there first), null where they did not
-  // servo actuation
-  double resolution;          // [rad/tick] (stance.servo.ServoParams)
-  double margin, slope;       // [tick] the compliance margin and representative slope
-  double punch, torque_limit; // [-] fractions of the stall torque
-  double stall_torque;        // [N m]
-  double backlash;            // [rad] the gears' play (0: none)
-  double no_load_speed;       // [rad/s]
-  const double * emf;         // (n,) K_emf [N m s/rad]: the logged torque is drive - K_emf v
-  const double * setpoint0;   // (n,) the servos' set-points at t = 0 [rad]
-  const double * goal;        // (N, n) the goal each servo holds at row s [rad]
-  const double * speed;       // (N, n) its Moving Speed [rad/s] (inf: none)
-  double * saturated;         // (N, n) out: 1 where the drive is at its saturation
+  const double * q_ref0;      // (nq,) torques: the joint reference's start (the setup's q0)
+  const double * q_before;    // (nq,) torques: the state before the contacts settled (the
+                              // law ran there first), null where they did not
+  const SfServos * servos;    // the servos (null under torques)
 };
 
 } // extern "C"

@@ -100,6 +100,13 @@ namespace sf
         SF_F(SfQPTick, active), SF_F(SfQPTick, n_x), SF_F(SfQPTick, n_eq),
         SF_F(SfQPTick, n_in), SF_F(SfQPTick, iterations),
         SF_F(SfQPTick, solver_status)}},
+      {"SfServos", sizeof(SfServos),
+       {SF_F(SfServos, resolution), SF_F(SfServos, margin), SF_F(SfServos, slope),
+        SF_F(SfServos, punch), SF_F(SfServos, torque_limit),
+        SF_F(SfServos, stall_torque), SF_F(SfServos, backlash),
+        SF_F(SfServos, no_load_speed), SF_F(SfServos, friction), SF_F(SfServos, inertia),
+        SF_F(SfServos, emf), SF_F(SfServos, setpoint0), SF_F(SfServos, goal),
+        SF_F(SfServos, speed), SF_F(SfServos, saturated)}},
       {"SfMujocoLoop", sizeof(SfMujocoLoop),
        {SF_F(SfMujocoLoop, torque), SF_F(SfMujocoLoop, substeps),
         SF_F(SfMujocoLoop, mean), SF_F(SfMujocoLoop, floor),
@@ -107,12 +114,7 @@ namespace sf
         SF_F(SfMujocoLoop, perm), SF_F(SfMujocoLoop, joint_of),
         SF_F(SfMujocoLoop, pushing), SF_F(SfMujocoLoop, push),
         SF_F(SfMujocoLoop, q_ref0), SF_F(SfMujocoLoop, q_before),
-        SF_F(SfMujocoLoop, resolution), SF_F(SfMujocoLoop, margin),
-        SF_F(SfMujocoLoop, slope), SF_F(SfMujocoLoop, punch),
-        SF_F(SfMujocoLoop, torque_limit), SF_F(SfMujocoLoop, stall_torque),
-        SF_F(SfMujocoLoop, backlash), SF_F(SfMujocoLoop, no_load_speed),
-        SF_F(SfMujocoLoop, emf), SF_F(SfMujocoLoop, setpoint0), SF_F(SfMujocoLoop, goal),
-        SF_F(SfMujocoLoop, speed), SF_F(SfMujocoLoop, saturated)}},
+        SF_F(SfMujocoLoop, servos)}},
     };
     return all;
   }

@@ -1,4 +1,5 @@
-// The closed loop of stance.run.loop.closed_loop on our engine, torque actuation, fused:
+// The closed loop of stance.run.loop.closed_loop on our engine, fused (torque actuation, or
+// the servos of servo_bank.hpp on goals made ahead):
 // per step the phase switch of the contact schedule (lift-off drops a foot's rows, a
 // touch-down welds it where it is on the floor plane and applies the inelastic impact),
 // the law at a controller tick (zero-order hold) and at every switch, the semi-implicit
@@ -18,6 +19,7 @@
 #include "laws.hpp"
 #include "model.hpp"
 #include "qp.hpp"
+#include "servo_bank.hpp"
 #include "support.hpp"
 
 namespace sf
@@ -372,7 +374,10 @@ namespace sf
     // -------------------------------------------------------------------- the loop
     // closed_loop from q0, v0 = 0: the same order of operations and of checks.
     // stage_ns (5,): time spent in the law, the step, the log, the reference, the rest.
-    void run(const double * q0, SfLog & L, SfResult & res, double * stage_ns = nullptr)
+    // `servo`: servo actuation (the servos on their goals drive the joints; the controller
+    // runs for the log only; the joint reference, made ahead, is the caller's to log).
+    void run(const double * q0, SfLog & L, SfResult & res, double * stage_ns = nullptr,
+             ServoDrive * servo = nullptr)
     {
       typedef std::chrono::steady_clock clk;
       clk::time_point mark = clk::now();
@@ -393,13 +398,20 @@ namespace sf
       Vec qk = q, vk = Vec::Zero(nv), q_next(nq), v_next(nv), tau(nv);
       Command cmd;
       start(q);
-      bool shared = control(0.0, q, v, cmd, tau);
+      Vec tau_log(nv);
+      auto tick = [&](double t) { // the law, or under servos the controller alone
+        if (servo == nullptr)
+          return control(t, q, v, cmd, tau);
+        ctrl.command(t, q, v, 0, cmd, false, active.data());
+        return false;
+      };
+      bool shared = tick(0.0);
       std::vector<double> ref_sigma(k);
       for (int i = 0; i < k; ++i)
         ref_sigma[i] = cmd.feet[i].sigma_min;
       std::fill(L.plan_tau, L.plan_tau + (n_steps + 1) * n, kNaN);
       std::fill(L.plan_v, L.plan_v + (n_steps + 1) * n, kNaN);
-      if (law.kind == QP) // SolvedReference at t = 0: the feedforward of the first solve
+      if (law.kind == QP && !servo) // SolvedReference at t = 0: the first solve's feedforward
         log_plan(0, v, tau, L);
       res.status = OK;
       res.rows = 0;
@@ -420,7 +432,7 @@ namespace sf
           }
         }
         if ((s % every == 0 && s > 0) || switched)
-          shared = control(t, q, v, cmd, tau);
+          shared = tick(t);
         else if (s > 0)
           shared = false;
         lap(0);
@@ -429,6 +441,8 @@ namespace sf
           res.status = NONFINITE_STATE;
           return;
         }
+        if (servo != nullptr)
+          servo->torques(s, q, v, dt, tau, tau_log);
         const int st = dyn.step(q, v, tau, dt, q_next, v_next, false, shared);
         if (st != OK || !dyn.a.allFinite())
         {
@@ -436,7 +450,7 @@ namespace sf
           return;
         }
         lap(1);
-        log_row(s, t, q, v, tau, cmd, qk, ref_sigma, L);
+        log_row(s, t, q, v, servo ? tau_log : tau, cmd, qk, ref_sigma, L);
         res.rows = s + 1;
         lap(2);
         const double err = dyn.ec.cwiseAbs().maxCoeff();
@@ -462,14 +476,14 @@ namespace sf
             impulse.segment<6>(6 * dyn.act[j]) = lam.segment<6>(6 * j);
           impulse_row = s + 1;
         }
-        if (s % every == 0 && law.kind == QP) // the law's solve, at the controller rate
+        if (s % every == 0 && law.kind == QP && !servo) // the law's solve, at the controller rate
         {
           solved_tick(q, v, tau, cmd, qk, vk, ref_sigma, L, s);
           lap(3);
         }
         q.swap(q_next);
         v.swap(v_next);
-        if (s % every == 0 && law.kind != QP) // the joint reference, at the controller rate
+        if (s % every == 0 && law.kind != QP && !servo) // the joint reference, at the control rate
         {
           kinematic_tick(t, s, qk, vk, ref_sigma, L);
           lap(3);

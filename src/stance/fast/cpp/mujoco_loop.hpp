@@ -20,64 +20,15 @@
 #include <mujoco/mujoco.h>
 
 #include <cmath>
+#include <memory>
 
 #include "api.h"
 #include "loop.hpp"
 #include "mujoco_step.hpp"
+#include "servo_bank.hpp"
 
 namespace sf
 {
-  // stance.servo.ServoBank: the set-points and the gears' play, the compliance law.
-  struct ServoBank
-  {
-    int n;
-    double res, margin, slope, punch, lim, stall, backlash, omega0;
-    Vec setpoint, engaged, gap; // [rad], the sign the gears are engaged in (0: not yet), [rad]
-
-    ServoBank(const SfMujocoLoop & c, int n_)
-    : n(n_), res(c.resolution), margin(c.margin), slope(c.slope)
-    , punch(std::min(c.punch, c.torque_limit)), lim(c.torque_limit), stall(c.stall_torque)
-    , backlash(c.backlash), omega0(c.no_load_speed)
-    , setpoint(c.setpoint0 ? Vec(Eigen::Map<const Vec>(c.setpoint0, n_)) : Vec::Zero(n_))
-    , engaged(Vec::Zero(n_)), gap(Vec::Zero(n_))
-    {}
-
-    // drive(goal, q, dt, speed): advance_setpoint, error_ticks, drive_torque, Backlash.
-    void drive(const double * goal, const double * speed, const Vec & qj, double dt, Vec & out)
-    {
-      for (int j = 0; j < n; ++j)
-      {
-        const double step = speed[j] * dt;
-        if (std::isinf(step))
-          setpoint[j] = goal[j];
-        else
-          setpoint[j] = setpoint[j] + std::min(std::max(goal[j] - setpoint[j], -step), step);
-        const double e = std::nearbyint(setpoint[j] / res) - std::nearbyint(qj[j] / res);
-        const double a = std::abs(e);
-        const double ramp = punch + (lim - punch) * (a - margin) / slope;
-        const double u = a <= margin ? 0.0 : (e > 0 ? 1.0 : -1.0) * std::min(lim, ramp);
-        out[j] = stall * u;
-      }
-      if (backlash <= 0)
-        return;
-      for (int j = 0; j < n; ++j)
-      {
-        const double s = out[j] > 0 ? 1.0 : (out[j] < 0 ? -1.0 : 0.0);
-        if (s != 0 && s != engaged[j])
-        {
-          if (engaged[j] != 0)
-            gap[j] = backlash;
-          engaged[j] = s;
-        }
-        if (gap[j] > 0)
-        {
-          gap[j] -= std::abs(out[j]) / stall * omega0 * dt;
-          out[j] = 0.0;
-        }
-      }
-    }
-  };
-
   struct MujocoLoop
   {
     Sim & sim;
@@ -85,12 +36,12 @@ namespace sf
     mjData * d;
     SfMujocoLoop c;
     SfLog L;
-    ServoBank bank;
+    std::unique_ptr<ServoDrive> servo; // servo actuation (null: the law's torques)
     int n, k, s, sole_max;
     std::size_t next;
     bool pushing;
     std::vector<int> foot_of, perm, joint_of, limited, counts;
-    Vec q, v, qj, vj, drive, tau, emf, zero;
+    Vec q, v, applied, tau, zero; // the torques applied and logged
     std::vector<double> points, W, qacc;
     Command cmd;
     Vec qk, vk, tau_law;           // torque actuation: the joint reference, the law's torques
@@ -98,13 +49,12 @@ namespace sf
 
     MujocoLoop(Sim & sim_, const mjModel * m_, mjData * d_, const SfMujocoLoop & c_,
                    const SfLog & log)
-    : sim(sim_), m(m_), d(d_), c(c_), L(log), bank(c_, sim_.n), n(sim_.n), k(sim_.k), s(0)
+    : sim(sim_), m(m_), d(d_), c(c_), L(log)
+    , servo(c_.servos ? new ServoDrive(*c_.servos, sim_.n) : nullptr), n(sim_.n), k(sim_.k), s(0)
     , sole_max(0), next(0), pushing(false)
     , foot_of(c_.foot_of, c_.foot_of + m_->ngeom), perm(c_.perm, c_.perm + sim_.n)
     , joint_of(c_.joint_of, c_.joint_of + m_->njnt), limited(m_->njnt), counts(2)
-    , q(sim_.nq), v(sim_.nv), qj(sim_.n), vj(sim_.n), drive(sim_.n), tau(sim_.nv)
-    , emf(c_.emf ? Vec(Eigen::Map<const Vec>(c_.emf, sim_.n)) : Vec::Zero(sim_.n))
-    , zero(Vec::Zero(sim_.nv))
+    , q(sim_.nq), v(sim_.nv), applied(sim_.nv), tau(sim_.nv), zero(Vec::Zero(sim_.nv))
     , points(3 * sim_.k), W(6 * sim_.k), qacc(m_->nv)
     , qk(sim_.nq), vk(Vec::Zero(sim_.nv)), tau_law(Vec::Zero(sim_.nv)), ref_sigma(sim_.k)
     {
@@ -112,8 +62,8 @@ namespace sf
         throw std::invalid_argument("MuJoCo's model is not the robot's");
       if (c.torque && ((sim.law.kind == QP && !sim.qp) || c.q_ref0 == nullptr))
         throw std::invalid_argument("torque actuation: the QP law or the reference's start");
-      if (!c.torque && (c.goal == nullptr || c.speed == nullptr || c.saturated == nullptr))
-        throw std::invalid_argument("servo actuation: the goals or the saturation's log");
+      if (!c.torque && !servo)
+        throw std::invalid_argument("servo actuation without its servos");
       state();
       sim.start(q); // the feet welded where they stood at t = 0, the polygon where they stand
       if (!c.torque)
@@ -176,13 +126,13 @@ namespace sf
         {
           if (tick)
             sim.control(t, q, v, cmd, tau_law);
-          drive = tau_law.tail(n);
+          applied = tau = tau_law;
         }
         else
         {
           if (tick)
             sim.ctrl.command(t, q, v, 0, cmd, false, sim.active.data());
-          servos(s);
+          servo->torques(s, q, v, sim.dt, applied, tau);
         }
         if ((c.pushing[s] != 0) != pushing)
         {
@@ -193,7 +143,7 @@ namespace sf
         for (int i = 0; i < 6; ++i)
           d->qfrc_applied[i] = 0.0;
         for (int j = 0; j < n; ++j)
-          d->qfrc_applied[6 + j] = drive[perm[j]];
+          d->qfrc_applied[6 + j] = applied[6 + perm[j]];
         // the kinematics at (q, v): the contact points, the contact errors, the row's
         pin::forwardKinematics(sim.model, sim.dyn.data, q, v, zero);
         pin::computeJointJacobians(sim.model, sim.dyn.data);
@@ -208,13 +158,6 @@ namespace sf
           return;
         }
         sole_max = std::max(sole_max, counts[0]);
-        if (c.torque)
-          tau = tau_law;
-        else
-        {
-          tau.head<6>().setZero();
-          tau.tail(n) = drive - emf.cwiseProduct(vj);
-        }
         log_row(t);
         res.rows = s + 1;
         if (counts[1] > 0)
@@ -230,17 +173,6 @@ namespace sf
             sim.kinematic_tick(t, s, qk, vk, ref_sigma, L);
         }
       }
-    }
-
-    // The servos on the goals of row s: the drive (n,), their saturation logged.
-    void servos(int s)
-    {
-      qj = q.tail(n);
-      vj = v.tail(n);
-      bank.drive(c.goal + (std::size_t)s * n, c.speed + (std::size_t)s * n, qj, sim.dt, drive);
-      const double top = bank.lim * bank.stall * (1 - 1e-12); // ServoParams.max_torque
-      for (int j = 0; j < n; ++j)
-        c.saturated[(std::size_t)s * n + j] = std::abs(drive[j]) >= top ? 1.0 : 0.0;
     }
 
     // Recorder.record of row s: MuJoCo's wrenches on every foot, the contact errors of the
