@@ -10,7 +10,7 @@ import pytest
 
 from stance import dynamics as dyn
 from stance.control.inverse_dynamics import InverseDynamicsLaw
-from stance.control.qp import QPLaw
+from stance.control.qp import MU_EQ_DEFAULT, RHO_DEFAULT, QPLaw
 from stance.run.setup import make_controller, make_law, make_setup
 from stance.scenario import load_scenario
 from stance.sim import simulate
@@ -105,6 +105,41 @@ def test_where_bounds_bind_the_solution_meets_the_kkt_conditions(robot, qp_runs)
         assert r["dual"] < 1e-6 * (1 + np.abs(p.g).max()), r
         active.append(out.diagnostics["qp_active"])
     assert sum(a > 0 for a in active) >= 5, active  # measured 1 to 7 bounds binding
+
+
+def test_a_tick_the_fast_parameters_miss_is_solved_again_at_the_defaults(robot, qp_runs):
+    """QPSettings.rho, mu_eq (proxsuite's proximal parameters, 1e-8 and 1e-5) beside
+    proxsuite's defaults (RHO_DEFAULT, MU_EQ_DEFAULT: the law before them) on 101 ticks of
+    the paper's run with the torques capped at 0.25 N m and the CoP in the middle 40 % of
+    each sole (bounds bind, some ticks are infeasible): every tick the defaults solve is
+    solved, and a tick the fast parameters do not solve is solved again at the defaults
+    (the problem given again), with the defaults' solution and torques to TOL where both
+    solve (measured 1.5e-12: the rounding of the workspace the first solve leaves; 25 of 101
+    ticks solved again; of the 14 the defaults call infeasible, 7 solved to eps by the fast
+    parameters and one by the second solve: a tick this near infeasibility turns on a
+    rounding, as between the Python and the compiled law, test_fast_qp.TIGHT)."""
+    log = qp_runs["stance"].log
+    setup = make_setup(load_scenario().with_overrides(law="qp"), robot)
+    laws = [make_law(setup), make_law(setup)]
+    tight = {"torque_limits": np.full(robot.n_joints, 0.25), "cop_margin": 0.6}
+    laws[0].settings = replace(laws[0].settings, **tight)
+    laws[1].settings = replace(laws[1].settings, rho=RHO_DEFAULT, mu_eq=MU_EQ_DEFAULT, **tight)
+    contacts = setup.initial_contacts()
+    again = 0
+    for k in np.linspace(0, len(log) - 1, 101).astype(int):
+        before = laws[0].resolves
+        fast, default = (law(log["t"][k], log["q"][k], log["v"][k], contacts) for law in laws)
+        p, d = laws[0].problem, laws[1].problem
+        if d.status == "solved":
+            assert p.status == "solved", k
+        if laws[0].resolves > before:
+            again += 1
+            if p.status == d.status == "solved":
+                assert np.abs(p.x - d.x).max() <= TOL * (1 + np.abs(d.x).max()), k
+                dtau = np.abs(fast.tau - default.tau).max()
+                assert dtau <= TOL * (1 + np.abs(default.tau).max()), k
+    assert laws[1].resolves == 0  # the defaults: one solve a tick
+    assert again >= 10, again  # the second solve is exercised (measured 25)
 
 
 @pytest.mark.parametrize("engine", ["stance", "mujoco"])

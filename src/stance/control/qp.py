@@ -67,6 +67,9 @@ from stance.model.build import RobotModel
 from stance.rotations import rot_z as rotation_z
 
 SOLVED = proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED
+# proxsuite's own default_rho, default_mu_eq: the second solve of a tick the first one (at
+# QPSettings.rho, mu_eq) did not solve; its verdict is the tick's (cpp/qp.hpp the same)
+RHO_DEFAULT, MU_EQ_DEFAULT = 1e-6, 1e-3
 STATUS = {"solved": 0, "fallback": 1}
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -106,6 +109,13 @@ class QPSettings:
     posture_kd: float = 20.0  # [1/s]
     eps: float = 1e-10  # proxsuite's absolute tolerance
     max_iter: int = 1000  # proxsuite's iteration limit
+    # proxsuite's proximal parameters at the start of a solve (its defaults 1e-6, 1e-3): these
+    # take a tick from ~3 semi-smooth Newton iterations to ~1 (docs/performance.md), with the
+    # duality gap held to eps too (they can stop with the residuals met 3e-6 above the
+    # optimum where bounds bind); a solve they do not finish is solved again at proxsuite's
+    # defaults without the gap test (the law's before: RHO_DEFAULT), whose verdict stands
+    rho: float = 1e-8
+    mu_eq: float = 1e-5
 
 
 @dataclass
@@ -156,6 +166,8 @@ class QPLaw:
         self._tiled: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}  # (gains, k) -> tiled
         self._cones: tuple[Any, dict[str, np.ndarray]] = (None, {})  # (settings, U per foot)
         self._a0 = np.zeros(robot.nv)
+        self.iterations = 0  # proxsuite's iterations at the last tick (both solves)
+        self.resolves = 0  # the ticks solved again at proxsuite's defaults (see _solve)
 
     # ------------------------------------------------------------------------ the tick
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, contacts: dyn.ContactSet):
@@ -383,19 +395,38 @@ class QPLaw:
         return u @ (Ja - Jh), bound - offset
 
     def _solve(self, p: Problem) -> str:
+        """proxsuite's solve at QPSettings.rho, mu_eq (and the duality gap within eps); where
+        that is not solved, the problem given again (init or update, as at that tick) and
+        solved at proxsuite's defaults (RHO_DEFAULT, MU_EQ_DEFAULT, no gap test), whose
+        status is the tick's: the small proximal parameters certify infeasibility on some
+        feasible problems. (A second solve() alone does not start afresh: it reached
+        max_iter where the defaults certify.)"""
         nx, neq, nin = len(p.g), len(p.b), len(p.l)
-        if self._qp is None or self._shape != (nx, neq, nin):
-            self._qp = proxsuite.proxqp.dense.QP(nx, neq, nin, True)
-            self._qp.settings.eps_abs = self.settings.eps
-            self._qp.settings.eps_rel = 0.0
-            self._qp.settings.max_iter = self.settings.max_iter
-            self._qp.settings.verbose = False
+        qp, st = self._qp, self.settings
+        new = qp is None or self._shape != (nx, neq, nin)
+        if new:
+            qp = self._qp = proxsuite.proxqp.dense.QP(nx, neq, nin, True)
+            qp.settings.eps_abs = st.eps
+            qp.settings.eps_rel = 0.0
+            qp.settings.max_iter = st.max_iter
+            qp.settings.verbose = False
             self._shape = (nx, neq, nin)
-            self._qp.init(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
-        else:
-            self._qp.update(p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
-        self._qp.solve()
-        res = self._qp.results
+        args = (p.H, p.g, p.A, p.b, p.C, p.l, p.u, p.lb, p.ub)
+        fast = (st.rho, st.mu_eq) != (RHO_DEFAULT, MU_EQ_DEFAULT)
+        qp.settings.default_rho, qp.settings.default_mu_eq = st.rho, st.mu_eq
+        qp.settings.check_duality_gap, qp.settings.eps_duality_gap_abs = fast, st.eps
+        qp.settings.eps_duality_gap_rel = 0.0
+        (qp.init if new else qp.update)(*args)
+        qp.solve()
+        self.iterations = qp.results.info.iter
+        if qp.results.info.status != SOLVED and fast:
+            self.resolves += 1
+            qp.settings.default_rho, qp.settings.default_mu_eq = RHO_DEFAULT, MU_EQ_DEFAULT
+            qp.settings.check_duality_gap = False
+            (qp.init if new else qp.update)(*args)
+            qp.solve()
+            self.iterations += qp.results.info.iter
+        res = qp.results
         ok = res.info.status == SOLVED and np.isfinite(res.x).all()
         p.x, p.y, p.z = np.array(res.x), np.array(res.y), np.array(res.z)
         p.status = "solved" if ok else str(res.info.status).split(".")[-1]

@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 12  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 13  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -225,6 +225,8 @@ class _QPConfig(C.Structure):
         ("posture_kd", C.c_double),
         ("eps", C.c_double),
         ("max_iter", C.c_int),
+        ("rho", C.c_double),
+        ("mu_eq", C.c_double),
         ("q_posture", P_DBL),
         ("sole_size", P_DBL),
         ("sole_placement", P_DBL),
@@ -246,6 +248,7 @@ class _QPTick(C.Structure):
         ("n_in", C.c_int),
         ("iterations", C.c_int),
         ("solver_status", C.c_int),
+        ("resolves", C.c_int),
     ]
 
 

@@ -323,7 +323,8 @@ class CompiledModel:
         """One tick of the QP law on the current contacts (QPLaw.__call__; the solver kept
         from the last call): tau (nv,), u (n,), feet, a (nv,), wrenches (k_a, 6), status (0
         solved, 1 fell back), active, the QP's size (n_x, n_eq, n_in), proxsuite's
-        iterations and status (its QPSolverOutput)."""
+        iterations and status (its QPSolverOutput), resolves (the ticks since the run's start
+        solved again at proxsuite's defaults: QPLaw.resolves)."""
         tau, u, a = np.empty(self.nv), np.empty(self.nv - 6), np.empty(self.nv)
         W = np.empty((len(self.active), 6))
         feet = (_Foot * self.k)()
@@ -337,6 +338,7 @@ class CompiledModel:
         if st != OK:
             raise kinematics_error(st, res.value)
         keys = ("status", "active", "n_x", "n_eq", "n_in", "iterations", "solver_status")
+        keys += ("resolves",)
         return {"tau": tau, "u": u, "feet": self._feet(feet), "a": a, "wrenches": W} | {
             key: int(getattr(out, key)) for key in keys
         }

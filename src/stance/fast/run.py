@@ -235,6 +235,8 @@ def make_qp_setup(setup, law) -> QPSetup:
         posture_kd=st.posture_kd,
         eps=st.eps,
         max_iter=st.max_iter,
+        rho=st.rho,
+        mu_eq=st.mu_eq,
         q_posture=np.asarray(law.q_posture, dtype=float),
         sole_size=np.array([robot.description.foot(f).sole_size for f in feet], dtype=float),
         sole_placement=np.array(sole),

@@ -154,6 +154,8 @@ class QPSetup:
     posture_kd: float
     eps: float
     max_iter: int
+    rho: float  # proxsuite's default_rho, default_mu_eq of a tick's first solve
+    mu_eq: float
     q_posture: np.ndarray  # (n,) [rad]
     sole_size: np.ndarray  # (k, 2) [m]
     sole_placement: np.ndarray  # (k, 12) in the sole joint's frame

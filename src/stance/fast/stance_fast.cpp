@@ -347,6 +347,7 @@ int sf_qp_law(void * h, double t, const double * q, const double * v, double * t
   out->n_in = (int)qp.l.size();
   out->iterations = qp.iterations;
   out->solver_status = qp.solver_status;
+  out->resolves = (int)qp.resolves;
   return sf::OK;
 }
 

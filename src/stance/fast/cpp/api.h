@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 12
+#define SF_ABI_VERSION 13
 
 extern "C" {
 
@@ -118,6 +118,8 @@ struct SfQPConfig
   double posture_kp, posture_kd;  // [1/s^2], [1/s]
   double eps;                     // proxsuite's eps_abs (eps_rel 0)
   int max_iter;                   // proxsuite's max_iter
+  double rho, mu_eq;              // proxsuite's default_rho, default_mu_eq of the first
+                                  // solve (QPSettings.rho, mu_eq; see cpp/qp.hpp solve)
   const double * q_posture;       // (n,) the legs' posture targets [rad] (the start angles)
   const double * sole_size;       // (k, 2) x, y extent of each sole [m]
   const double * sole_placement;  // (k, 12) each sole frame in its sole_joint's frame
@@ -183,6 +185,7 @@ struct SfQPTick // what one tick of the QP law found (sf_qp_law)
   int n_x, n_eq, n_in; // the QP's size: variables, equalities, inequality rows
   int iterations;    // proxsuite's
   int solver_status; // proxsuite's QPSolverOutput (0 PROXQP_SOLVED)
+  int resolves;      // the law's ticks solved again at proxsuite's defaults since its start
 };
 
 } // extern "C"

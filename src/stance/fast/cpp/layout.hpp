@@ -92,14 +92,15 @@ namespace sf
         SF_F(SfQPConfig, limit_deceleration), SF_F(SfQPConfig, reach_margin),
         SF_F(SfQPConfig, reach_deceleration), SF_F(SfQPConfig, posture_kp),
         SF_F(SfQPConfig, posture_kd), SF_F(SfQPConfig, eps), SF_F(SfQPConfig, max_iter),
+        SF_F(SfQPConfig, rho), SF_F(SfQPConfig, mu_eq),
         SF_F(SfQPConfig, q_posture), SF_F(SfQPConfig, sole_size),
         SF_F(SfQPConfig, sole_placement), SF_F(SfQPConfig, n_reach),
         SF_F(SfQPConfig, reach_hip), SF_F(SfQPConfig, reach_ankle), SF_F(SfQPConfig, reach)}},
       {"SfQPTick", sizeof(SfQPTick),
        {SF_F(SfQPTick, a), SF_F(SfQPTick, wrenches), SF_F(SfQPTick, status),
         SF_F(SfQPTick, active), SF_F(SfQPTick, n_x), SF_F(SfQPTick, n_eq),
-        SF_F(SfQPTick, n_in), SF_F(SfQPTick, iterations),
-        SF_F(SfQPTick, solver_status)}},
+        SF_F(SfQPTick, n_in), SF_F(SfQPTick, iterations), SF_F(SfQPTick, solver_status),
+        SF_F(SfQPTick, resolves)}},
     };
     return all;
   }

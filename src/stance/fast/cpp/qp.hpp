@@ -56,6 +56,7 @@ namespace sf
     double period, friction, weight, damping_step, min_normal_force, cop_margin;
     double limit_dec, reach_margin, reach_dec, posture_kp, posture_kd, eps;
     int max_iter;
+    double rho, mu_eq; // the first solve's proximal parameters (QPSettings.rho, mu_eq)
     Vec tau_max, v_max, emf, q_posture;
     std::vector<Mat17x6> U;            // per foot: its sole's cone, shrunk by the margin
     std::vector<pin::SE3> sole;        // per foot: the sole frame in its joint's frame
@@ -72,7 +73,7 @@ namespace sf
     , min_normal_force(c.min_normal_force), cop_margin(c.cop_margin)
     , limit_dec(c.limit_deceleration), reach_margin(c.reach_margin)
     , reach_dec(c.reach_deceleration), posture_kp(c.posture_kp), posture_kd(c.posture_kd)
-    , eps(c.eps), max_iter(c.max_iter)
+    , eps(c.eps), max_iter(c.max_iter), rho(c.rho), mu_eq(c.mu_eq)
     , tau_max(Eigen::Map<const Vec>(c.torque_limits, n))
     , v_max(Eigen::Map<const Vec>(c.velocity_limits, n))
     , emf(Eigen::Map<const Vec>(c.emf, n))
@@ -114,6 +115,7 @@ namespace sf
     ComTask com;               // a walk's CoM task (world_tasks.hpp)
     Vec h, g, b, l, u, lb, ub, f0, x, F, rhs, alpha, cx, post, kkt;
     int nz, status, active, iterations, solver_status;
+    int resolves; // the ticks solved again at proxsuite's defaults (solve)
     std::unique_ptr<Solver> qp;
     int shape[3];
 
@@ -121,7 +123,8 @@ namespace sf
     QPLaw(const SfQPConfig & c, const std::vector<pin::JointIndex> & sole_joint_, int nv)
     : cfg(c, (int)sole_joint_.size(), nv - 6)
     , sole_joint(sole_joint_)
-    , nz(0), status(0), active(0), iterations(0), solver_status(-1), shape{-1, -1, -1}
+    , nz(0), status(0), active(0), iterations(0), solver_status(-1), resolves(0)
+    , shape{-1, -1, -1}
     {
       J6h = J6a = Jw = Mat6x::Zero(6, nv);
       for (int j = 0; j < nv; ++j)
@@ -133,7 +136,7 @@ namespace sf
     {
       qp.reset();
       shape[0] = shape[1] = shape[2] = -1;
-      status = active = iterations = 0;
+      status = active = iterations = resolves = 0;
       solver_status = -1;
     }
 
@@ -381,11 +384,16 @@ namespace sf
     }
 
     // QPLaw._solve: proxsuite's dense QP, made anew when the size changes, else updated
-    // (its preconditioner kept, as the Python's update); true when solved to finite x.
+    // (its preconditioner kept, as the Python's update), solved at cfg.rho, cfg.mu_eq with
+    // the duality gap within eps; where that is not solved, the problem given again (init
+    // or update, as at that tick) and solved at proxsuite's defaults without the gap test
+    // (RHO_DEFAULT, MU_EQ_DEFAULT in Python), whose status stands; true when solved to
+    // finite x.
     bool solve()
     {
       const int nx = (int)g.size(), neq = (int)b.size(), nin = (int)l.size();
-      if (!qp || shape[0] != nx || shape[1] != neq || shape[2] != nin)
+      const bool fresh = !qp || shape[0] != nx || shape[1] != neq || shape[2] != nin;
+      if (fresh)
       {
         qp.reset(new Solver(nx, neq, nin, true));
         qp->settings.eps_abs = cfg.eps;
@@ -395,17 +403,38 @@ namespace sf
         shape[0] = nx;
         shape[1] = neq;
         shape[2] = nin;
-        qp->init(Hq, g, A, b, C, l, u, lb, ub);
       }
-      else
-        qp->update(Hq, g, A, b, C, l, u, lb, ub);
+      const auto give = [&]() {
+        if (fresh)
+          qp->init(Hq, g, A, b, C, l, u, lb, ub);
+        else
+          qp->update(Hq, g, A, b, C, l, u, lb, ub);
+      };
+      using proxsuite::proxqp::QPSolverOutput;
+      constexpr double rho_default = 1e-6, mu_eq_default = 1e-3; // proxsuite's
+      const bool fast = cfg.rho != rho_default || cfg.mu_eq != mu_eq_default;
+      qp->settings.default_rho = cfg.rho;
+      qp->settings.default_mu_eq = cfg.mu_eq;
+      qp->settings.check_duality_gap = fast; // the gap within eps too (QPSettings.rho)
+      qp->settings.eps_duality_gap_abs = cfg.eps;
+      qp->settings.eps_duality_gap_rel = 0.0;
+      give();
       qp->solve();
       const auto & res = qp->results;
       iterations = (int)res.info.iter;
+      if (res.info.status != QPSolverOutput::PROXQP_SOLVED && fast)
+      {
+        ++resolves;
+        qp->settings.default_rho = rho_default;
+        qp->settings.default_mu_eq = mu_eq_default;
+        qp->settings.check_duality_gap = false;
+        give();
+        qp->solve();
+        iterations += (int)res.info.iter;
+      }
       solver_status = (int)res.info.status;
       x = res.x;
-      return res.info.status == proxsuite::proxqp::QPSolverOutput::PROXQP_SOLVED &&
-             x.allFinite();
+      return res.info.status == QPSolverOutput::PROXQP_SOLVED && x.allFinite();
     }
 
     // _equalities_only: the KKT system's least-squares solution (numpy's lstsq cut-off,
