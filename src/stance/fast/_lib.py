@@ -337,8 +337,8 @@ class CompiledModel:
             raise UnsupportedError("compiled step: this model's law is not the QP law")
         if st != OK:
             raise kinematics_error(st, res.value)
-        keys = ("status", "active", "n_x", "n_eq", "n_in", "iterations", "solver_status")
-        keys += ("resolves",)
+        keys: tuple[str, ...] = ("status", "active", "n_x", "n_eq", "n_in", "iterations")
+        keys += ("solver_status", "resolves")
         return {"tau": tau, "u": u, "feet": self._feet(feet), "a": a, "wrenches": W} | {
             key: int(getattr(out, key)) for key in keys
         }
