@@ -114,10 +114,11 @@ def test_a_tick_the_fast_parameters_miss_is_solved_again_at_the_defaults(robot, 
     each sole (bounds bind, some ticks are infeasible): every tick the defaults solve is
     solved, and a tick the fast parameters do not solve is solved again at the defaults
     (the problem given again), with the defaults' solution and torques to TOL where both
-    solve (measured 1.5e-12: the rounding of the workspace the first solve leaves; 25 of 101
-    ticks solved again; of the 14 the defaults call infeasible, 7 solved to eps by the fast
-    parameters and one by the second solve: a tick this near infeasibility turns on a
-    rounding, as between the Python and the compiled law, test_fast_qp.TIGHT)."""
+    solve (measured 1.5e-12: the rounding of the workspace the first solve leaves; 25-27 of
+    101 ticks solved again; of the 14-15 the defaults call infeasible, 6-7 solved to eps by
+    the fast parameters and 0-2 by the second solve, on the states of the Python or the
+    compiled run: a tick this near infeasibility turns on a rounding, as between the Python
+    and the compiled law, test_fast_qp.TIGHT)."""
     log = qp_runs["stance"].log
     setup = make_setup(load_scenario().with_overrides(law="qp"), robot)
     laws = [make_law(setup), make_law(setup)]
