@@ -50,9 +50,10 @@ def reference_tables(setup, initial: int, switches: np.ndarray, phase_of: np.nda
     t = steps * s.dt  # the loop's t = s dt (an int times the float)
     rel = np.empty((len(steps), k, 18))
     world = np.full((len(steps), k, 12), np.nan)
+    for i, r in enumerate(sampled.relatives(refs, feet, t)):
+        rel[:, i] = r
     for i, f in enumerate(feet):
-        rel[:, i] = sampled.relative(refs, f, t)
-        air = np.array([f not in phases[p].contacts for p in phase])
+        air = np.array([f not in ph.contacts for ph in phases])[phase]
         if air.any():
             world[air, i] = sampled.world_foot(refs, f, t[air])
     com = sampled.com(refs, t)

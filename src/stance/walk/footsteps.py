@@ -108,6 +108,28 @@ def gap(a: np.ndarray, b: np.ndarray) -> float:
     return float(best)
 
 
+def sole_polygons(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, size) -> np.ndarray:
+    """:func:`sole_polygon` at each pose (x, y, yaw) (m,) of arrays.  (m, 4, 2)"""
+    hx, hy = 0.5 * size[0], 0.5 * size[1]
+    lx, ly = np.array([-hx, hx, hx, -hx]), np.array([-hy, -hy, hy, hy])
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    return np.stack([lx * c - ly * s + x[:, None], lx * s + ly * c + y[:, None]], axis=-1)
+
+
+def gaps(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """:func:`gap` of each polygon of ``a`` (m, k, 2) and the one polygon ``b`` (j, 2).  (m,)"""
+    best = np.full(len(a), -np.inf)
+    edges = [a[:, (i + 1) % a.shape[1]] - a[:, i] for i in range(a.shape[1])]
+    edges += [np.broadcast_to(b[(i + 1) % len(b)] - b[i], (len(a), 2)) for i in range(len(b))]
+    for e in edges:
+        n = np.stack([e[:, 1], -e[:, 0]], axis=1) / np.hypot(e[:, 0], e[:, 1])[:, None]
+        pa = a[:, :, 0] * n[:, None, 0] + a[:, :, 1] * n[:, None, 1]  # (m, k)
+        pb = b[None, :, 0] * n[:, None, 0] + b[None, :, 1] * n[:, None, 1]  # (m, j)
+        best = np.maximum(best, np.maximum(pb.min(axis=1) - pa.max(axis=1),
+                                           pa.min(axis=1) - pb.max(axis=1)))  # fmt: skip
+    return best
+
+
 def plan_footsteps(
     gait: Gait,
     start: dict[str, Pose],

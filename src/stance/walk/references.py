@@ -32,7 +32,7 @@ import bisect
 import numpy as np
 import pinocchio as pin
 
-from stance.walk.footsteps import Footstep, gap, rotation, sole_polygon
+from stance.walk.footsteps import Footstep, gaps, rotation, sole_polygon, sole_polygons
 from stance.walk.lipm import com_from_zmp, preview_gains
 
 FD = 1e-4  # [s] the central differences' step for the relative references' rates
@@ -74,6 +74,27 @@ def swing_ramp(tau: float, accel: float = 0.5) -> float:
 
 def bump(tau: float) -> float:
     tau = min(max(tau, 0.0), 1.0)
+    return 64.0 * tau**3 * (1.0 - tau) ** 3
+
+
+def swing_ramps(tau: np.ndarray, accel: float) -> np.ndarray:
+    """:func:`swing_ramp`, element-wise."""
+    tau = np.minimum(np.maximum(tau, 0.0), 1.0)
+    if accel >= 0.5:
+        return ramps(tau)
+    peak = 1.0 / (1.0 - accel)
+
+    def rise(x):
+        return 0.5 * peak * (x - accel / np.pi * np.sin(np.pi * x / accel))
+
+    out = rise(accel) + peak * (tau - accel)
+    out = np.where(tau >= 1.0 - accel, 1.0 - rise(1.0 - tau), out)
+    return np.where(tau <= accel, rise(tau), out)
+
+
+def bumps(tau: np.ndarray) -> np.ndarray:
+    """:func:`bump`, element-wise."""
+    tau = np.minimum(np.maximum(tau, 0.0), 1.0)
     return 64.0 * tau**3 * (1.0 - tau) ** 3
 
 
@@ -175,14 +196,26 @@ class WalkReferences:
     def _detour(self, s: Footstep) -> float:
         """How far [m] the swing bows outward to clear the stance sole (0 if it need not)."""
         stance = sole_polygon(self._rest(s.stance, s.t_lift), self.sole_size[s.stance])
-        for d in np.arange(0.0, 0.1, 1e-3):
-            if all(
-                gap(sole_polygon(self._swing_xy(s, tau, d), self.sole_size[s.foot]), stance)
-                >= self.clearance
-                for tau in np.linspace(0.0, 1.0, 21)
-            ):
+        tau = np.linspace(0.0, 1.0, 21)
+        for d in np.arange(0.0, 0.1, 1e-3):  # the swing's 21 soles at once
+            swing = sole_polygons(*self.swing_xys(s, tau, d), self.sole_size[s.foot])
+            if (gaps(swing, stance) >= self.clearance).all():
                 return float(d)
         return 0.1
+
+    def swing_xys(
+        self, s: Footstep, tau: np.ndarray, d: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_swing_xy` at each tau (the same operations element-wise): x, y, yaw (m,)."""
+        a, b = np.array(s.start), np.array(s.land)
+        r = swing_ramps(tau, self.swing_accel)
+        x = a[0] + r * (b[0] - a[0])
+        y = a[1] + r * (b[1] - a[1])
+        here = np.array(self._rest(s.stance, s.t_lift)[:2])
+        side = np.sign(rotation(-b[2]) @ (b[:2] - here))[1]
+        heading = a[2] + r * (b[2] - a[2])
+        out = side * d * bumps(tau)  # times rotation(heading) @ (0, 1) = (-sin, cos): exact
+        return x + out * -np.sin(heading), y + out * np.cos(heading), heading
 
     def _swing_xy(self, s: Footstep, tau: float, d: float) -> tuple[float, float, float]:
         a, b = np.array(s.start), np.array(s.land)

@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stance.walk.footsteps import rotation
-from stance.walk.references import FD, WalkReferences, ramps
+from stance.walk.references import FD, WalkReferences, bumps
 
 
 def _rotations(yaw: np.ndarray) -> np.ndarray:
@@ -33,26 +32,6 @@ def _turns(yaw: np.ndarray) -> np.ndarray:
     return R
 
 
-def _swing_ramp(tau: np.ndarray, accel: float) -> np.ndarray:
-    """swing_ramp, element-wise."""
-    tau = np.minimum(np.maximum(tau, 0.0), 1.0)
-    if accel >= 0.5:
-        return ramps(tau)
-    peak = 1.0 / (1.0 - accel)
-
-    def rise(x):
-        return 0.5 * peak * (x - accel / np.pi * np.sin(np.pi * x / accel))
-
-    out = rise(accel) + peak * (tau - accel)
-    out = np.where(tau >= 1.0 - accel, 1.0 - rise(1.0 - tau), out)
-    return np.where(tau <= accel, rise(tau), out)
-
-
-def _bump(tau: np.ndarray) -> np.ndarray:
-    tau = np.minimum(np.maximum(tau, 0.0), 1.0)
-    return 64.0 * tau**3 * (1.0 - tau) ** 3
-
-
 def soles(refs: WalkReferences, foot: str, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``refs.sole(foot, t)`` at each t: centres (N, 3) [m], yaws (N,) [rad]."""
     index = refs._by_foot.get(foot)
@@ -60,15 +39,10 @@ def soles(refs: WalkReferences, foot: str, t: np.ndarray) -> tuple[np.ndarray, n
         pairs = [refs.sole(foot, float(x)) for x in t]
         return np.array([p for p, _ in pairs]), np.array([y for _, y in pairs])
     ids, lifts, lands = index
-    N = len(t)
-    p, yaw = np.empty((N, 3)), np.empty(N)
     rest = np.searchsorted(np.asarray(lands), t, side="right")  # bisect_right
     poses = [refs.start[foot]] + [refs.steps[i].land for i in ids]
-    for j in np.unique(rest):
-        m = rest == j
-        x, y, w = poses[j]
-        p[m] = (x, y, refs.floor_z)
-        yaw[m] = w
+    p = np.array([(x, y, refs.floor_z) for x, y, _ in poses])[rest]  # copies: the same floats
+    yaw = np.array([w for _, _, w in poses], dtype=float)[rest]
     j = np.searchsorted(np.asarray(lifts), t, side="right") - 1
     swinging = j >= 0
     swinging[swinging] &= t[swinging] <= np.asarray(lands)[j[swinging]]
@@ -77,29 +51,17 @@ def soles(refs: WalkReferences, foot: str, t: np.ndarray) -> tuple[np.ndarray, n
         i = ids[jj]
         s = refs.steps[i]
         tau = (t[m] - s.t_lift) / (s.t_land - s.t_lift)
-        x, y, w = _swing_xy(refs, s, tau, refs.detour[i])
+        x, y, w = refs.swing_xys(s, tau, refs.detour[i])
         p[m, 0], p[m, 1] = x, y
-        p[m, 2] = refs.floor_z + refs.height * _bump(tau)
+        p[m, 2] = refs.floor_z + refs.height * bumps(tau)
         yaw[m] = w
     return p, yaw
 
 
-def _swing_xy(refs: WalkReferences, s, tau: np.ndarray, d: float):
-    """WalkReferences._swing_xy at each tau."""
-    a, b = np.array(s.start), np.array(s.land)
-    r = _swing_ramp(tau, refs.swing_accel)
-    x = a[0] + r * (b[0] - a[0])
-    y = a[1] + r * (b[1] - a[1])
-    here = np.array(refs._rest(s.stance, s.t_lift)[:2])
-    side = np.sign(rotation(-b[2]) @ (b[:2] - here))[1]
-    heading = a[2] + r * (b[2] - a[2])
-    out = side * d * _bump(tau)  # times rotation(heading) @ (0, 1) = (-sin, cos): exact
-    return x + out * -np.sin(heading), y + out * np.cos(heading), heading
-
-
-def contact_frames(refs: WalkReferences, foot: str, t: np.ndarray):
-    """``refs.contact_frame(foot, t)`` at each t: (N, 3), (N,)."""
-    p, yaw = soles(refs, foot, t)
+def contact_frames(refs: WalkReferences, foot: str, t: np.ndarray, sole=None):
+    """``refs.contact_frame(foot, t)`` at each t: (N, 3), (N,); ``sole`` soles(refs, foot,
+    t) where already made."""
+    p, yaw = soles(refs, foot, t) if sole is None else sole
     return p + np.matmul(_turns(yaw), refs.tip[foot]), yaw
 
 
@@ -119,10 +81,12 @@ def com(refs: WalkReferences, t: np.ndarray) -> np.ndarray:
     return out
 
 
-def torso(refs: WalkReferences, t: np.ndarray, c: np.ndarray | None = None):
-    """``refs.torso(t)`` at each t: positions (N, 3), headings (N,); ``c`` com(refs, t)."""
+def torso(refs: WalkReferences, t: np.ndarray, c: np.ndarray | None = None, sole=None):
+    """``refs.torso(t)`` at each t: positions (N, 3), headings (N,); ``c`` com(refs, t),
+    ``sole`` foot -> soles(refs, foot, t), where already made."""
     c = com(refs, t) if c is None else c
-    yaw = np.asarray(0.5 * sum(soles(refs, f, t)[1] for f in refs.start))  # the scalar sum
+    sole = {f: soles(refs, f, t) for f in refs.start} if sole is None else sole
+    yaw = np.asarray(0.5 * sum(sole[f][1] for f in refs.start))  # the scalar sum
     xy = c[:, :2] - np.matmul(_rotations(yaw), refs.offset)
     out = np.empty((len(t), 3))
     out[:, :2] = xy
@@ -130,10 +94,17 @@ def torso(refs: WalkReferences, t: np.ndarray, c: np.ndarray | None = None):
     return out, yaw
 
 
-def _relative_poses(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarray:
-    p_t, yaw_t = torso(refs, t)
-    p_f, yaw_f = contact_frames(refs, foot, t)
-    out = np.zeros((len(t), 6))
+def _relative_poses(refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray) -> list:
+    """Each foot's pose relative to the torso at each t (N, 6), the torso and the soles made
+    once for all feet."""
+    sole = {f: soles(refs, f, t) for f in refs.start}
+    p_t, yaw_t = torso(refs, t, sole=sole)
+    return [_relative_pose(refs, p_t, yaw_t, contact_frames(refs, f, t, sole[f])) for f in feet]
+
+
+def _relative_pose(refs: WalkReferences, p_t, yaw_t, frame) -> np.ndarray:
+    p_f, yaw_f = frame
+    out = np.zeros((len(p_t), 6))
     RT = np.swapaxes(_rotations(yaw_t), -1, -2)
     out[:, :2] = np.matmul(RT, (p_f[:, :2] - p_t[:, :2])[:, :, None])[:, :, 0]
     out[:, 2] = p_f[:, 2] - p_t[:, 2]
@@ -143,8 +114,16 @@ def _relative_poses(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarra
 
 def relative(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarray:
     """``refs.relative(foot, t)`` at each t: pose, rate, acceleration.  (N, 18)"""
-    a, b, c = (_relative_poses(refs, foot, t + d) for d in (-FD, 0.0, FD))
-    return np.concatenate([b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2], axis=1)
+    return relatives(refs, (foot,), t)[0]
+
+
+def relatives(refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray) -> list[np.ndarray]:
+    """:func:`relative` of each of ``feet`` (the torso and the soles made once for all)."""
+    shifted = [_relative_poses(refs, feet, t + d) for d in (-FD, 0.0, FD)]
+    return [
+        np.concatenate([b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2], axis=1)
+        for a, b, c in zip(*shifted, strict=True)
+    ]
 
 
 def world_foot(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarray:
