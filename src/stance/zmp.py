@@ -100,6 +100,30 @@ def centroidal_momenta(
     return h, c, placed
 
 
+def momenta(
+    robot: RobotModel, Q: np.ndarray, V: np.ndarray, joints: tuple[int, ...] = ()
+) -> tuple[np.ndarray, np.ndarray, dict[int, tuple[np.ndarray, np.ndarray]]]:
+    """:func:`centroidal_momenta`, faster: the momenta and CoMs the same floats (the same
+    Pinocchio call a row, read once: 5x less Python), the joints' placements every row in
+    one call of the compiled library where it is built (:func:`stance.fast.batch.
+    centroidal_momenta`, the same algorithm to rounding: another build's vector code),
+    else the loop above. The momenta stay Pinocchio's own, bit for bit: the ZMP from their
+    rates differences them, which magnifies the library's rounding (1e-16) to 1e-15 m."""
+    model, data = robot.model, robot.data
+    n = len(Q)
+    h, c = np.empty((n, 6)), np.empty((n, 3))
+    step, com = pin.computeCentroidalMomentum, data.com
+    for k in range(n):
+        h[k] = step(model, data, Q[k], V[k]).vector  # (linear, angular)
+        c[k] = com[0]
+    if not joints:
+        return h, c, {}
+    from stance.fast.batch import centroidal_momenta as compiled
+
+    out = compiled(robot, Q, V, joints)
+    return h, c, (centroidal_momenta(robot, Q, V, joints) if out is None else out)[2]
+
+
 def zmp_from_momentum(
     robot: RobotModel, Q: np.ndarray, V: np.ndarray, dt: float, floor_z: float
 ) -> np.ndarray:
@@ -112,8 +136,18 @@ def zmp_from_momentum(
     """
     if len(Q) < 2:
         return np.full((len(Q), 2), np.nan)
-    h, c, _ = centroidal_momenta(robot, Q, V)
+    h, c, _ = momenta(robot, Q, V)
     return zmp_from_momentum_rates(h, c, robot, dt, floor_z)
+
+
+def subtree_mass(model) -> float:
+    """The robot's mass [kg] as Pinocchio's centroidal and CoM algorithms leave it in
+    ``data.mass[0]``: each joint's subtree summed from the leaves up (the same additions in
+    the same order, so the same float)."""
+    mass = [0.0] + [float(model.inertias[i].mass) for i in range(1, model.njoints)]
+    for i in range(model.njoints - 1, 0, -1):
+        mass[model.parents[i]] += mass[i]
+    return mass[0]
 
 
 def zmp_from_momentum_rates(
@@ -122,7 +156,7 @@ def zmp_from_momentum_rates(
     """:func:`zmp_from_momentum` from the momenta h (N, 6) and CoMs c (N, 3), N >= 2."""
     n = len(h)
     out = np.full((n, 2), np.nan)
-    m = robot.data.mass[0]
+    m = subtree_mass(robot.model)  # data.mass[0] of the Python momenta, not left there by C
     g = robot.model.gravity.linear
     a = np.arange(n)
     a[-1] = n - 2  # the last row: the backward difference

@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 12  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 14  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -321,6 +321,15 @@ def declare(lib: C.CDLL) -> None:
     ]  # fmt: skip
     lib.sf_qp_replay.argtypes = [vp, i, P_DBL, P_DBL, P_DBL, P_DBL, C.POINTER(_Result)]
     lib.sf_qp_profile.argtypes = [vp, d, P_DBL, P_DBL, i, P_DBL]
+    # issue 26: the recorder's post-pass and the walk's setup (stance.fast.sequences)
+    lib.sf_centroidal_momenta.argtypes = [
+        C.POINTER(_ModelSpec), i, P_DBL, P_DBL, i, P_INT, P_DBL, P_DBL, P_DBL, P_DBL
+    ]  # fmt: skip
+    lib.sf_centroidal_momenta.restype = i
+    lib.sf_rate_limited.argtypes = [i, i, P_DBL, P_DBL]
+    lib.sf_rate_limited.restype = None
+    lib.sf_preview_servo.argtypes = [i, i, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL, P_DBL]
+    lib.sf_preview_servo.restype = None
 
 
 def layout(lib: C.CDLL) -> dict[str, tuple[int, list[tuple[str, int, int]]]]:

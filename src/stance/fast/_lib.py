@@ -12,6 +12,7 @@ cross as C-contiguous float64 / int32 numpy arrays; nothing is allocated per ste
 from __future__ import annotations
 
 import ctypes as C
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -66,6 +67,46 @@ def log_shapes(N: int, nq: int, nv: int, k: int) -> dict[str, tuple[int, ...]]:
     return {key: shapes["ref_at_limit" if key == "tick_limit" else key] for key in LOG_KEYS}
 
 
+def model_spec(robot, feet: tuple[str, ...], arr: Callable[..., Any]) -> _ModelSpec:
+    """The SfModelSpec of ``robot`` with the contact frames of ``feet``; ``arr(x, integer)``
+    makes each array's pointer and keeps the array alive while the library reads it.
+    Raises UnsupportedError for a joint the library does not build."""
+    model = robot.model
+    joints = range(1, model.njoints)
+    codes = []
+    for i in joints:
+        name = model.joints[i].shortname()
+        if name not in _JOINT_CODES:
+            raise UnsupportedError(
+                f"compiled step: joint {model.names[i]!r} is a {name}; valid: "
+                f"{', '.join(_JOINT_CODES)}"
+            )
+        codes.append(_JOINT_CODES[name])
+    inertia = [
+        np.concatenate(
+            [
+                [model.inertias[i].mass],
+                model.inertias[i].lever,
+                model.inertias[i].inertia.ravel(),
+            ]
+        )
+        for i in joints
+    ]
+    frames = [model.frames[robot.feet[f].contact_frame] for f in feet]
+    return _ModelSpec(
+        njoints=model.njoints - 1,
+        type=arr(codes, True),
+        parent=arr([model.parents[i] for i in joints], True),
+        placement=arr([_se3_rows(model.jointPlacements[i]) for i in joints]),
+        inertia=arr(inertia),
+        armature=arr(model.armature),
+        gravity=arr(model.gravity.linear),
+        nframes=len(frames),
+        frame_joint=arr([fr.parentJoint for fr in frames], True),
+        frame_placement=arr([_se3_rows(fr.placement) for fr in frames]),
+    )
+
+
 class CompiledModel:
     """A RobotModel and a RunSetup living in the compiled library (one handle); under the QP
     law (``setup.law``), its QPSetup too."""
@@ -113,40 +154,7 @@ class CompiledModel:
         return _pi(a) if integer else _pd(a)
 
     def _model_spec(self, robot, feet: tuple[str, ...]) -> _ModelSpec:
-        model = robot.model
-        joints = range(1, model.njoints)
-        codes = []
-        for i in joints:
-            name = model.joints[i].shortname()
-            if name not in _JOINT_CODES:
-                raise UnsupportedError(
-                    f"compiled step: joint {model.names[i]!r} is a {name}; valid: "
-                    f"{', '.join(_JOINT_CODES)}"
-                )
-            codes.append(_JOINT_CODES[name])
-        inertia = [
-            np.concatenate(
-                [
-                    [model.inertias[i].mass],
-                    model.inertias[i].lever,
-                    model.inertias[i].inertia.ravel(),
-                ]
-            )
-            for i in joints
-        ]
-        frames = [model.frames[robot.feet[f].contact_frame] for f in feet]
-        return _ModelSpec(
-            njoints=model.njoints - 1,
-            type=self._arr(codes, True),
-            parent=self._arr([model.parents[i] for i in joints], True),
-            placement=self._arr([_se3_rows(model.jointPlacements[i]) for i in joints]),
-            inertia=self._arr(inertia),
-            armature=self._arr(model.armature),
-            gravity=self._arr(model.gravity.linear),
-            nframes=len(frames),
-            frame_joint=self._arr([fr.parentJoint for fr in frames], True),
-            frame_placement=self._arr([_se3_rows(fr.placement) for fr in frames]),
-        )
+        return model_spec(robot, feet, self._arr)
 
     def _config(self, robot, s: RunSetup) -> _Config:
         damping = np.concatenate([np.zeros(6), robot.damping])

@@ -23,8 +23,8 @@ from stance.run.reference import Tick
 from stance.run.setup import Setup, damping_step, servo_torque_line
 from stance.runlog import RunLog, array_shapes
 from stance.zmp import (
-    centroidal_momenta,
     convex_hull,
+    momenta,
     polygon_edges,
     signed_margin,
     sole_corners_placed,
@@ -157,7 +157,7 @@ class Recorder:
         frames = {f: model.frames[robot.feet[f].contact_frame] for f in feet}
         joints = {robot.feet[f].joint for f in feet} | {fr.parentJoint for fr in frames.values()}
         # one forward kinematics per row: the momentum, the CoM and the feet's placements
-        h, c, placed = centroidal_momenta(robot, A["q"][:m], A["v"][:m], tuple(sorted(joints)))
+        h, c, placed = momenta(robot, A["q"][:m], A["v"][:m], tuple(sorted(joints)))
         for i, f in enumerate(feet):
             R, p = placed[robot.feet[f].joint]  # sole_corners_world, every row at once
             corners = robot.description.foot(f).sole_corners()  # (4, 3) in the joint frame

@@ -307,8 +307,11 @@ def played_goals(
     width = int(round(smooth / dt))
     if width > 1:
         goals = smoothed_goals(robot, joints, goals, width)
-    if speed is not None:
-        goals = rate_limited(goals, speed, dt)
+    if speed is not None:  # the library's loop where it is built (the same floats)
+        from stance.fast.batch import rate_limited as compiled
+
+        held = compiled(goals, speed, dt)
+        goals = rate_limited(goals, speed, dt) if held is None else held
     return goals
 
 

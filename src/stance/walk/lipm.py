@@ -98,11 +98,31 @@ def com_from_zmp(
     ref_(k+j)``, ``x_(k+1) = A x_k + B u_k``. The preview sums for every k at once (one
     matrix-vector product on the reference's sliding windows), the recursion on Python
     floats (numpy's per-call cost on 3-vectors was the walk's setup: 0.19 -> 0.05 s for
-    14 000 samples; the same CoM to 3e-14 m, rounding)."""
+    14 000 samples; the same CoM to 3e-14 m, rounding). Both run in the compiled library
+    where it is built (:func:`stance.fast.batch.preview_servo`: these operations in this
+    order, the same floats; numpy's matmul of the strided windows was 0.04 s an axis for
+    the 20-step walk), else here."""
     K, N = len(p_ref), len(gains.Gp)
     ref = np.concatenate([p_ref, np.full(N, p_ref[-1])])
     x = np.array([p_ref[0], 0.0, 0.0]) if x0 is None else np.array(x0, dtype=float)
-    preview = (sliding_window_view(ref[1:], N)[:K] @ gains.Gp).tolist()
+    from stance.fast.batch import preview_servo
+
+    coef = np.concatenate(
+        [np.ravel(m) for m in (gains.A, gains.B, gains.C, gains.Gx)] + [[gains.Gi]]
+    )
+    done = preview_servo(coef, x, ref, gains.Gp, K)
+    if done is not None:
+        return done[1], done[2]
+    sums = sliding_window_view(ref[1:], N)[:K] @ gains.Gp  # summed term after term
+    return _servo_loop(gains, x, ref, sums)
+
+
+def _servo_loop(
+    gains: PreviewGains, x: np.ndarray, ref: np.ndarray, sums: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`com_from_zmp`'s recursion on Python floats (the reference of the library's)."""
+    K = len(sums)
+    preview = sums.tolist()
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = gains.A.tolist()
     b0, b1, b2 = np.ravel(gains.B).tolist()
     c0, c1, c2 = np.ravel(gains.C).tolist()

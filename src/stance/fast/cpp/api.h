@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 12
+#define SF_ABI_VERSION 14
 
 extern "C" {
 
