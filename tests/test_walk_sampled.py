@@ -109,3 +109,16 @@ def test_the_gaps_of_many_polygons_are_the_scalar_gaps():
     want = np.array([gap(polys[k], other) for k in range(50)])
     np.testing.assert_allclose(gaps(polys, other), want, rtol=0, atol=1e-15)
     assert (want > 0).any() and (want < 0).any()
+
+
+def test_the_world_feet_from_the_relative_poses_frames(refs):
+    """stance.fast.walk's tables take world_foot from the contact frames relatives made
+    (element-wise: a subset of the rows is the subset's own)."""
+    refs, t = refs
+    frames: dict = {}
+    rel = sampled.relatives(refs, tuple(refs.start), t, frames)
+    for i, f in enumerate(refs.start):
+        np.testing.assert_array_equal(rel[i], sampled.relative(refs, f, t))
+        world = sampled.world_of(frames[f])
+        np.testing.assert_array_equal(world, sampled.world_foot(refs, f, t))
+        np.testing.assert_array_equal(world[1::3], sampled.world_foot(refs, f, t[1::3]))

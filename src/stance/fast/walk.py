@@ -50,12 +50,13 @@ def reference_tables(setup, initial: int, switches: np.ndarray, phase_of: np.nda
     t = steps * s.dt  # the loop's t = s dt (an int times the float)
     rel = np.empty((len(steps), k, 18))
     world = np.full((len(steps), k, 12), np.nan)
-    for i, r in enumerate(sampled.relatives(refs, feet, t)):
+    frames: dict = {}
+    for i, r in enumerate(sampled.relatives(refs, feet, t, frames)):
         rel[:, i] = r
     for i, f in enumerate(feet):
         air = np.array([f not in ph.contacts for ph in phases])[phase]
-        if air.any():
-            world[air, i] = sampled.world_foot(refs, f, t[air])
+        if air.any():  # world_foot at t[air], from the frames the relative poses made
+            world[air, i] = sampled.world_of(frames[f])[air]
     com = sampled.com(refs, t)
     row = np.full(n_steps + 1, -1, dtype=int)
     row[steps] = np.arange(len(steps))

@@ -94,12 +94,16 @@ def torso(refs: WalkReferences, t: np.ndarray, c: np.ndarray | None = None, sole
     return out, yaw
 
 
-def _relative_poses(refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray) -> list:
+def _relative_poses(refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray, frames) -> list:
     """Each foot's pose relative to the torso at each t (N, 6), the torso and the soles made
-    once for all feet."""
+    once for all feet; each foot's contact frames appended to ``frames[foot]``."""
     sole = {f: soles(refs, f, t) for f in refs.start}
     p_t, yaw_t = torso(refs, t, sole=sole)
-    return [_relative_pose(refs, p_t, yaw_t, contact_frames(refs, f, t, sole[f])) for f in feet]
+    out = []
+    for f in feet:
+        frames.setdefault(f, []).append(contact_frames(refs, f, t, sole[f]))
+        out.append(_relative_pose(refs, p_t, yaw_t, frames[f][-1]))
+    return out
 
 
 def _relative_pose(refs: WalkReferences, p_t, yaw_t, frame) -> np.ndarray:
@@ -117,9 +121,14 @@ def relative(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarray:
     return relatives(refs, (foot,), t)[0]
 
 
-def relatives(refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray) -> list[np.ndarray]:
-    """:func:`relative` of each of ``feet`` (the torso and the soles made once for all)."""
-    shifted = [_relative_poses(refs, feet, t + d) for d in (-FD, 0.0, FD)]
+def relatives(
+    refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray, frames: dict | None = None
+) -> list[np.ndarray]:
+    """:func:`relative` of each of ``feet`` (the torso and the soles made once for all);
+    ``frames``, where given, receives foot -> its contact frames at t - FD, t, t + FD (for
+    :func:`world_of`)."""
+    frames = {} if frames is None else frames
+    shifted = [_relative_poses(refs, feet, t + d, frames) for d in (-FD, 0.0, FD)]
     return [
         np.concatenate([b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2], axis=1)
         for a, b, c in zip(*shifted, strict=True)
@@ -129,8 +138,14 @@ def relatives(refs: WalkReferences, feet: tuple[str, ...], t: np.ndarray) -> lis
 def world_foot(refs: WalkReferences, foot: str, t: np.ndarray) -> np.ndarray:
     """``refs.world_foot(foot, t)`` at each t: p, p_dot, p_ddot, yaw, its rate and
     acceleration.  (N, 12)"""
-    (a, ya), (b, yb), (c, yc) = (contact_frames(refs, foot, t + d) for d in (-FD, 0.0, FD))
-    out = np.empty((len(t), 12))
+    return world_of([contact_frames(refs, foot, t + d) for d in (-FD, 0.0, FD)])
+
+
+def world_of(frames: list) -> np.ndarray:
+    """:func:`world_foot` from the contact frames at t - FD, t, t + FD (:func:`relatives`
+    makes them): element-wise, so a subset of rows is the subset's own.  (N, 12)"""
+    (a, ya), (b, yb), (c, yc) = frames
+    out = np.empty((len(b), 12))
     out[:, :3], out[:, 3:6], out[:, 6:9] = b, (c - a) / (2 * FD), (c - 2 * b + a) / FD**2
     out[:, 9], out[:, 10], out[:, 11] = yb, (yc - ya) / (2 * FD), (yc - 2 * yb + ya) / FD**2
     return out
