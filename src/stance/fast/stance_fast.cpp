@@ -492,3 +492,5 @@ void sf_floor_margins(int n, int k, const double * corners, const int * on_floor
 }
 
 } // extern "C"
+
+#include "cpp/batch_api.hpp" // the C functions of a run's setup and post-pass
