@@ -76,25 +76,38 @@ def test_auto_runs_the_fused_loop_and_its_peer_the_step_by_step_one(runs):
 
 def test_every_array_equals_the_step_by_step_loop(runs):
     name, ref, out = runs
+    torque = name.startswith("torque")
+    exact = FLAGS if torque else EXACT + FLAGS
+    tol = TORQUE_TOL if torque else TOL
+    assert_every_array(name, ref, out, exact, lambda key: CENTROIDAL_TOL
+                       if key == "zmp_centroidal" else tol)  # fmt: skip
+
+
+def assert_every_array(name, ref, out, exact, tol_of) -> None:
+    """Every logged array of ``out`` that of ``ref``: the same keys, rows and shapes, those
+    in ``exact`` equal, the rest NaN where it is NaN and within ``tol_of(key)``."""
     assert set(out.log.arrays) == set(ref.log.arrays)
     assert len(out.log) == len(ref.log), name
     for key, a in ref.log.arrays.items():
         b = out.log[key]
         assert b.shape == a.shape, key
-        torque = name.startswith("torque")
-        if key in EXACT and not torque or key in FLAGS:
+        if key in exact:
             np.testing.assert_array_equal(b, a, err_msg=f"{name}: {key}")
             continue
         np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=f"{name}: {key}")
-        tol = CENTROIDAL_TOL if key == "zmp_centroidal" else TORQUE_TOL if torque else TOL
-        np.testing.assert_allclose(np.nan_to_num(b), np.nan_to_num(a), rtol=0, atol=tol,
-                                   err_msg=f"{name}: {key}")  # fmt: skip
+        np.testing.assert_allclose(np.nan_to_num(b), np.nan_to_num(a), rtol=0,
+                                   atol=tol_of(key), err_msg=f"{name}: {key}")  # fmt: skip
 
 
 def test_events_meta_and_summary_equal_the_step_by_step_loop(runs):
     name, ref, out = runs
+    assert_records(name, ref, out, TORQUE_TOL if name.startswith("torque") else TOL)
+
+
+def assert_records(name, ref, out, tol: float) -> None:
+    """The same events, meta and summary (but the wall time and which loop ran), floats
+    to ``tol``."""
     assert [e.as_dict() for e in out.events] == [e.as_dict() for e in ref.events], name
-    tol = TORQUE_TOL if name.startswith("torque") else TOL
     assert out.log.meta.keys() == ref.log.meta.keys()
     for key, val in ref.log.meta.items():
         _close(out.log.meta[key], val, f"meta.{key}", tol)

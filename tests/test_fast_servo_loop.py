@@ -34,7 +34,7 @@ from stance import sim
 from stance.model.build import RobotModel
 from stance.scenario import load_scenario
 from stance.walk.bench import walk_scenario
-from test_fast_mujoco_loop import _close
+from test_fast_mujoco_loop import assert_every_array, assert_records
 
 TOL = 1e-12  # see the module docstring
 EXACT = ("servo_goal", "joint_ref", "servo_saturated", "phase", "contact_active")
@@ -112,28 +112,12 @@ def test_the_python_engines_run_agrees_at_the_servos_scale(python_runs):
 
 def test_every_array_equals_the_step_by_step_loop(runs):
     name, ref, out = runs
-    assert set(out.log.arrays) == set(ref.log.arrays)
-    assert len(out.log) == len(ref.log), name
-    for key, a in ref.log.arrays.items():
-        b = out.log[key]
-        assert b.shape == a.shape, key
-        if key in EXACT:
-            np.testing.assert_array_equal(b, a, err_msg=f"{name}: {key}")
-            continue
-        np.testing.assert_array_equal(np.isnan(b), np.isnan(a), err_msg=f"{name}: {key}")
-        np.testing.assert_allclose(np.nan_to_num(b), np.nan_to_num(a), rtol=0, atol=TOL,
-                                   err_msg=f"{name}: {key}")  # fmt: skip
+    assert_every_array(name, ref, out, EXACT, lambda key: TOL)
 
 
 def test_events_meta_and_summary_equal_the_step_by_step_loop(runs):
     name, ref, out = runs
-    assert [e.as_dict() for e in out.events] == [e.as_dict() for e in ref.events], name
-    assert out.log.meta.keys() == ref.log.meta.keys()
-    for key, val in ref.log.meta.items():
-        _close(out.log.meta[key], val, f"meta.{key}", TOL)
-    for key, val in ref.summary.items():
-        if key not in ("wall_time_s", "step"):
-            _close(out.summary[key], val, key, TOL)
+    assert_records(name, ref, out, TOL)
 
 
 def test_the_cases_cover_what_they_claim(runs):
