@@ -66,3 +66,16 @@ def test_the_largest_push_is_a_threshold_fresh_runs_confirm(walk):
     assert how == "=" and 0 < J < 0.4, (J, how)  # the walk survives some, not all
     assert pushes.survives(walk, c.time, J * unit)
     assert not pushes.survives(walk, c.time, (J + TOL) * unit)
+
+
+@pytest.mark.parametrize(
+    "argv, what",
+    [(["--top", "-1"], "--top -1: valid"), (["--tol", "1"], "--tol 1: valid"),
+     (["--steps", "1"], "--steps 1: valid"), (["--step", "9"], "step 9: the walk has")],
+)  # fmt: skip
+def test_bad_arguments_say_so_in_one_line(argv, what, capsys, tmp_path):
+    out = tmp_path / "t.json"
+    assert pushes.main([*argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("stance: error: ") and what in err[0], err
+    assert not out.exists()

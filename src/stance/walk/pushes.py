@@ -38,6 +38,7 @@ from typing import Any
 
 import numpy as np
 
+from stance.errors import StanceError
 from stance.legs import leg_length
 from stance.run.setup import make_setup
 from stance.scenario import Scenario
@@ -147,10 +148,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tol", type=float, default=0.01, help="[N s] the bisection's")
     p.add_argument("--out", default=None, help="write the rows as JSON here")
     a = p.parse_args(argv)
-    s = walk_scenario(a.steps, **SERVO)
+    bad = None
+    if not (math.isfinite(a.top) and a.top > 0):
+        bad = f"--top {a.top:g}: valid: a positive impulse [N s]"
+    elif not (math.isfinite(a.tol) and 0 < a.tol < a.top):
+        bad = f"--tol {a.tol:g}: valid: between 0 and --top ({a.top:g}) [N s]"
+    elif a.steps < 2:
+        bad = f"--steps {a.steps}: valid: 2 or more footsteps"
     try:
+        if bad is not None:
+            raise ValueError(bad)
+        s = walk_scenario(a.steps, **SERVO)
         rows = table(s, a.step, a.top, a.tol, say=lambda m: print(m, file=sys.stderr))
-    except ValueError as exc:
+    except (ValueError, StanceError) as exc:
         print(f"stance: error: {exc}", file=sys.stderr)
         return 2
     for r in rows:
