@@ -243,13 +243,13 @@ def test_rpy_singularity_raises_the_same_kinematics_error(robot, paper, compiled
 # ----------------------------------------------------------------------- scope, fallback
 
 
-def test_what_is_not_compiled_says_so(robot, paper):
-    """Our engine's compiled loop has no push on the torso: it says so."""
-    pushed = paper.with_overrides(push_time=0.01, push_duration=0.05, push_impulse=(0, 0.1, 0))
+def test_what_is_not_compiled_says_so(robot):
+    """A walk's world references under a law other than the QP are not compiled: it says so."""
+    walk = load_scenario("walk").with_overrides(law="inverse-dynamics", duration=0.01)
     with pytest.raises(UnsupportedError, match="not compiled"):
-        compiled_model(pushed, robot)
+        compiled_model(walk, robot)
     with pytest.raises(UnsupportedError, match="not compiled"):
-        sim.simulate(pushed.with_overrides(duration=0.1), robot, step="compiled")
+        sim.simulate(walk, robot, step="compiled")
 
 
 def test_mujoco_is_not_our_engines_loop_but_compiles_its_own(robot, paper):

@@ -29,6 +29,9 @@ CASES = {
     "paper-no-limits": lambda: load_scenario().with_overrides(
         law="inverse-dynamics", joint_limits=False
     ),
+    "paper-pushed": lambda: load_scenario().with_overrides(
+        law="inverse-dynamics", push_time=0.3, push_duration=0.05, push_impulse=(0, 0.05, 0)
+    ),
     "lift-foot": lambda: load_scenario("lift-foot"),
     "lift-step": lambda: load_scenario("lift-foot").with_overrides(lift_step=(0.03, 0.0)),
     "paper-qp": lambda: load_scenario().with_overrides(law="qp"),
@@ -89,6 +92,10 @@ def test_the_runs_are_not_trivial(pair):
     if name in ("paper-inverse-dynamics", "paper-held-joint"):
         stops = np.flatnonzero(np.abs(log["impulse"]).max(axis=(1, 2)) > 0)
         assert len(stops) >= 1 and log["limit_active"][stops[0]].any()  # a joint stopped
+    if name == "paper-pushed":  # 1 N on the base for 0.05 s: the floor takes it
+        t, fy = log["t"], log["wrenches"][:, :, 1].sum(axis=1)
+        during, before = fy[(t >= 0.3) & (t < 0.35)], fy[(t >= 0.25) & (t < 0.3)]
+        assert abs(during.mean() - before.mean()) > 0.5  # [N]
     if name == "paper-held-joint":
         assert log["limit_active"].any(axis=1).sum() > 100  # and held (measured 312 rows)
     if name.startswith("lift"):

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from stance.dynamics import base_force
 from stance.engines import native
 from stance.engines.base import StepFailed, StepOutput
 from stance.fast import _abi, _lib, servo_plan, walk
@@ -45,6 +46,7 @@ class CompiledEngine:
         self.contacts: Any = None
         self._summary: dict[str, Any] = {}
         self.actuation: Any = None  # on the servos: their Actuation (the meta's servo torque)
+        self.push_force = np.zeros(3)  # step by step: the push now (NativeEngine.push)
 
     @staticmethod
     def supports(setup) -> str | None:
@@ -131,8 +133,8 @@ class CompiledEngine:
         return self.q, self.v
 
     def push(self, force: np.ndarray) -> None:
-        if np.any(force):  # fast.run.unsupported refuses a scenario with a push
-            raise _abi.UnsupportedError("compiled step: a push on the torso is not compiled")
+        """NativeEngine.push: the force [N] on the base's centre of mass from the next step."""
+        self.push_force = np.array(force, dtype=float)
 
     def settle(self) -> dict[str, Any]:
         return {}  # welded feet on the contact manifold: nothing to settle
@@ -169,6 +171,8 @@ class CompiledEngine:
         if not (np.all(np.isfinite(self.q)) and np.all(np.isfinite(self.v))):
             raise StepFailed("the state became NaN/inf")
         cm = self.model()
+        if self.push_force.any():  # as NativeEngine.step: applied, not logged
+            tau = tau + base_force(self.setup.robot, self.q, self.push_force)
         st, out = cm.step(self.q, self.v, tau)
         if st != _abi.OK:
             raise StepFailed(f"compiled step: status {st}")

@@ -13,7 +13,7 @@ import numpy as np
 
 from stance.errors import KinematicsError, StanceError
 
-ABI_VERSION = 17  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
+ABI_VERSION = 18  # SF_ABI_VERSION of cpp/api.h: a library of another version is not loaded
 P_INT = C.POINTER(C.c_int)
 P_DBL = C.POINTER(C.c_double)
 
@@ -155,6 +155,9 @@ class _Config(C.Structure):
         ("ref_rel", P_DBL),
         ("ref_world", P_DBL),
         ("ref_com", P_DBL),
+        ("push_force", P_DBL),
+        ("push_start", C.c_int),
+        ("push_end", C.c_int),
     ]
 
 

@@ -12,9 +12,10 @@ profiles (time-shifted, per axis) for the torso and for each foot, any contact s
 legs of six joints; under the QP law, a walk's world references (``Plan.references``: the
 controller's foot references, the QP's CoM and world swing-foot tasks), sampled where the
 law runs (:mod:`stance.fast.walk`), and its plan's servo feedforward.
-Not compiled here: world references under another law, MuJoCo (its own loop:
-:mod:`stance.fast.mujoco_loop`), a push on the torso, a law whose controller respects joint
-limits, a load share other than the plan's.
+A push on the torso (``[push]``) is applied as the Python engine applies it. Not compiled
+here: world references under another law, MuJoCo (its own loop: :mod:`stance.fast.
+mujoco_loop`), a law whose controller respects joint limits, a load share other than the
+plan's.
 """
 
 from __future__ import annotations
@@ -42,8 +43,6 @@ def unsupported(setup) -> str | None:
             return (
                 f"{name} {value!r} is not compiled; valid: {', '.join(valid)} (use the Python path)"
             )
-    if any(s.push_impulse):
-        return "a push on the torso ([push]) is not compiled"
     return _plan_unsupported(setup)
 
 
@@ -195,7 +194,22 @@ def make_run_setup(setup, law, reference, law_only: bool = False) -> RunSetup:
         other_q0=np.asarray(ctrl.other_q0, dtype=float),
         joint_limits=int(s.joint_limits),
         **walk,
+        **_push(s),
     )
+
+
+def _push(s) -> dict:
+    """The push of ``[push]`` as the loop applies it: its force [N] during the steps k
+    where ``push_time <= k dt < push_time + push_duration`` (stance.run.loop's test)."""
+    N = int(round(s.duration / s.dt)) + 1
+    if not any(s.push_impulse):
+        return {}
+    t = np.arange(N) * s.dt
+    on = np.flatnonzero((s.push_time <= t) & (t < s.push_time + s.push_duration - 1e-12))
+    if on.size == 0:
+        return {}
+    force = np.asarray(s.push_impulse, dtype=float) / s.push_duration
+    return {"push_force": force, "push_start": int(on[0]), "push_end": int(on[-1]) + 1}
 
 
 def make_qp_setup(setup, law) -> QPSetup:

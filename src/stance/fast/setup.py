@@ -97,6 +97,11 @@ class RunSetup:
     ref_rel: np.ndarray = field(default_factory=lambda: _none(0, 2, 18))  # (R, k, 18)
     ref_world: np.ndarray = field(default_factory=lambda: _none(0, 2, 12))  # (R, k, 12)
     ref_com: np.ndarray = field(default_factory=lambda: _none(0, 9))  # (R, 9)
+    # a push on the torso: [N] on the base body's centre of mass, world axes, during the
+    # steps push_start .. push_end - 1
+    push_force: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    push_start: int = 0
+    push_end: int = 0
 
     @property
     def initial_active(self) -> np.ndarray:

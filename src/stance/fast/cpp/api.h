@@ -5,7 +5,7 @@
 // (sf_version) and stance.fast.library refuses a library of another version.
 #pragma once
 
-#define SF_ABI_VERSION 17
+#define SF_ABI_VERSION 18
 
 extern "C" {
 
@@ -87,6 +87,10 @@ struct SfConfig
                               // p, p_dot, p_ddot, yaw, its rate and acceleration (world_foot;
                               // NaN where the foot is on the floor)
   const double * ref_com;     // (n_ref_rows, 9) the CoM: c, c_dot, c_ddot (WalkReferences.com)
+  // A push on the torso ([push]): the force on the base body's centre of mass (world
+  // axes) during steps push_start .. push_end - 1 (none where they are equal)
+  const double * push_force;  // (3,) [N]
+  int push_start, push_end;
 };
 
 // The QP law (stance.control.qp.QPLaw: QPSettings and QPWeights), for a run whose SfConfig

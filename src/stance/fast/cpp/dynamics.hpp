@@ -30,6 +30,17 @@
 
 namespace sf
 {
+  // stance.dynamics.base_force added to tau (nv): a force f [N] (world axes) at the base
+  // body's centre of mass at q, (R^T f, c x R^T f) on the free flyer (its velocity in the
+  // base frame), c that centre of mass in the base frame; nothing on the joints.
+  inline void add_base_force(const Model & model, const Vec & q, const Vec3 & f, Vec & tau)
+  {
+    const Mat3 R = Eigen::Quaterniond(q[6], q[3], q[4], q[5]).normalized().toRotationMatrix();
+    const Vec3 fb = R.transpose() * f;
+    tau.head<3>() += fb;
+    tau.segment<3>(3) += model.inertias[1].lever().cross(fb);
+  }
+
   struct Dynamics
   {
     const Model & model;

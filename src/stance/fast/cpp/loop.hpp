@@ -67,6 +67,7 @@ namespace sf
     // the QP law (law kind QP): its QP, whose solve is also the joint reference's
     std::unique_ptr<QPLaw> qp;
     int law_status, law_active; // the last tick's (the log's law_status, law_active)
+    Vec3 push_force; int push_start, push_end; // [N] on the base's CoM, steps [start, end)
 
     Sim(const SfModelSpec & spec, const SfConfig & c)
     : model(build_model(spec))
@@ -83,6 +84,8 @@ namespace sf
     , impulse(Vec::Zero(6 * c.nfeet)), impulse_row(-1)
     , wq(nq), wv(nv), wt(nv), wqn(nq), wvn(nv), wqk(nq)
     , law_status(0), law_active(0)
+    , push_force(c.push_force ? Vec3(Eigen::Map<const Vec3>(c.push_force)) : Vec3::Zero())
+    , push_start(c.push_start), push_end(c.push_end)
     {
       for (int i = 0; i < k; ++i)
       {
@@ -398,7 +401,7 @@ namespace sf
       Vec qk = q, vk = Vec::Zero(nv), q_next(nq), v_next(nv), tau(nv);
       Command cmd;
       start(q);
-      Vec tau_log(nv);
+      Vec tau_log(nv), tau_push(nv);
       auto tick = [&](double t) { // the law, or under servos the controller alone
         if (servo == nullptr)
           return control(t, q, v, cmd, tau);
@@ -443,7 +446,10 @@ namespace sf
         }
         if (servo != nullptr)
           servo->torques(s, q, v, dt, tau, tau_log);
-        const int st = dyn.step(q, v, tau, dt, q_next, v_next, false, shared);
+        const bool pushed = s >= push_start && s < push_end;
+        if (pushed) // added to what the step applies only (NativeEngine.step)
+          add_base_force(model, q, push_force, tau_push = tau);
+        const int st = dyn.step(q, v, pushed ? tau_push : tau, dt, q_next, v_next, false, shared);
         if (st != OK || !dyn.a.allFinite())
         {
           res.status = st != OK ? st : NONFINITE_ACC;
