@@ -47,13 +47,23 @@ class CompiledLaw:
         self.name, self.controller = law.name, law.controller
         self.settings = getattr(law, "settings", None)
         self.feet = tuple(setup.feet)
-        self._setup, self._reference = setup, reference
-        run_setup = make_run_setup(setup, law, reference, law_only=True)
-        qp = make_qp_setup(setup, law) if law.name == "qp" else None
-        self._cm = _lib.CompiledModel(lib, setup.robot, run_setup, qp)
-        self._targets = run_setup.target.copy()  # (k, 12) every foot's weld, t = 0's
+        self._setup, self._reference, self._law, self._lib = setup, reference, law, lib
+        self._cm: _lib.CompiledModel | None = None  # made at the first call (see model)
+        self._targets = np.zeros((0, 12))  # (k, 12) every foot's weld, t = 0's (model)
         self._welded: Any = None  # the ContactSet welded (held: its identity is the key)
         self.problem = SimpleNamespace(x=np.zeros(setup.robot.nv))
+
+    @property
+    def model(self) -> _lib.CompiledModel:
+        """The library's model of the law, made when first used (a law that only gives its
+        controller and its plan's twin, as a compiled loop's on the servos, costs none)."""
+        if self._cm is None:
+            setup, law = self._setup, self._law
+            run_setup = make_run_setup(setup, law, self._reference, law_only=True)
+            qp = make_qp_setup(setup, law) if law.name == "qp" else None
+            self._cm = _lib.CompiledModel(self._lib, setup.robot, run_setup, qp)
+            self._targets = run_setup.target.copy()
+        return self._cm
 
     def twin(self, law) -> CompiledLaw:
         """Another Python law of the same setup (a plan's: its own solver and state) in the
@@ -66,7 +76,7 @@ class CompiledLaw:
         call (:meth:`stance.fast._lib.CompiledModel.plan_ahead`): a foot joining the
         contacts welded where the plan has it, as PlannedReference.advance does."""
         active = np.array([[f in on for f in self.feet] for on in feet], dtype=int)
-        out = self._cm.plan_ahead(np.asarray(t, dtype=float), active.reshape(-1, len(self.feet)),
+        out = self.model.plan_ahead(np.asarray(t, dtype=float), active.reshape(-1, len(self.feet)),
                                   q0, v0)  # fmt: skip
         self._welded = None  # the library's contacts are the last tick's now
         return out
@@ -75,22 +85,23 @@ class CompiledLaw:
         """The library's feet on the floor where ``contacts`` puts them (when it changed)."""
         if contacts is self._welded:
             return
+        cm = self.model
         by_foot = dict(zip(contacts.feet, contacts.targets, strict=True))
         for i, f in enumerate(self.feet):
             if f in by_foot:
                 self._targets[i] = _abi._se3_rows(by_foot[f])
-        self._cm.set_contacts(tuple(contacts.feet), self._targets)
+        cm.set_contacts(tuple(contacts.feet), self._targets)
         self._welded = contacts
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray, contacts) -> LawOutput:
         self._weld(contacts)
         if self.name == "qp":
-            got = self._cm.qp_law(t, q, v)
+            got = self.model.qp_law(t, q, v)
             tau, u, feet, W = got["tau"], got["u"], got["feet"], got["wrenches"]
             self.problem.x = got["a"]
             diag = {"qp_status": float(got["status"]), "qp_active": float(got["active"])}
         else:
-            tau, u, feet, W = self._cm.law(t, q, v)
+            tau, u, feet, W = self.model.law(t, q, v)
             W = None if np.isnan(W).all() else W
             diag = {}
         command = KinematicCommand(u, {f: FootCommand(**feet[f]) for f in self.feet if f in feet})

@@ -40,6 +40,7 @@ from stance.fast import _abi, servo_plan
 from stance.fast import library as fast
 from stance.fast import walk as fwalk
 from stance.fast.law import CompiledLaw, law_unsupported
+from stance.fast.run import push_steps
 from stance.model.export import mj_permutation
 from stance.run.actuation import Actuation
 from stance.run.progress import Progress
@@ -98,7 +99,7 @@ class FusedMujocoEngine(MujocoEngine):
             rows, res, q_start = self._torque_run(setup, recorder)
         if setup.plan.references is not None:  # a walk: its torso path (stance.fast.walk)
             recorder.A["torso_ref"][:rows] = fwalk.torso_ref(setup, rows)
-        CompiledEngine._phases(setup, recorder, self.law._cm, recorder.A, res, q_start)
+        CompiledEngine._phases(setup, recorder, self.law.model, recorder.A, res, q_start)
         return rows, self._ending(res.status, res.step * s.dt)
 
     def _settle(self) -> np.ndarray:
@@ -130,7 +131,8 @@ class FusedMujocoEngine(MujocoEngine):
         q_before, _ = self.state()
         q_start = self._settle()
         plan = {key: np.full((N, n), np.nan) for key in _abi.PLAN_KEYS}
-        arrays = {"q_ref0": setup.q0} | ({"q_before": q_before} if self._fused else {})
+        settled = "settle" in self._fused  # the law ran before the contacts settled too
+        arrays = {"q_ref0": setup.q0} | ({"q_before": q_before} if settled else {})
         rows, res = self._loop(setup, recorder, 1, arrays, plan)
         goals = fwalk.servo_goals(setup, recorder.A | plan, rows) if rows else None
         if goals is not None:
@@ -159,10 +161,9 @@ class FusedMujocoEngine(MujocoEngine):
         joint_of = np.full(m.njnt, -1)
         for jid, i in self.joint_of.items():
             joint_of[jid] = i
-        t = np.arange(N) * s.dt
-        push = np.asarray(s.push_impulse, dtype=float) / s.push_duration
-        pushing = (s.push_time <= t) & (t < s.push_time + s.push_duration - 1e-12)
-        pushing &= bool(push.any())
+        push = push_steps(s)
+        pushing = np.zeros(N, dtype=int)
+        pushing[push.get("push_start", 0) : push.get("push_end", 0)] = 1
         cfg = _abi._MujocoLoop(
             torque=torque,
             substeps=s.mj_substeps,
@@ -172,14 +173,14 @@ class FusedMujocoEngine(MujocoEngine):
             foot_of=arr(_foot_of(self.scene, list(self.feet)), True),
             perm=arr(mj_permutation(self.desc), True),
             joint_of=arr(joint_of, True),
-            pushing=arr(pushing.astype(int), True),
-            push=arr(push),
+            pushing=arr(pushing, True),
+            push=arr(push.get("push_force", np.zeros(3))),
             **{key: val if key == "servos" else arr(val) for key, val in fields.items()},
         )
         A = recorder.A | (plan or {})
         log = _abi._Log(**{key: _abi._pd(A[RENAMED.get(key, key)]) for key in LOG_ROWS if
                            key not in _abi.PLAN_KEYS or plan is not None})  # fmt: skip
-        h = self.law._cm._h
+        h = self.law.model._h
         run = lib.sf_mujoco_loop_new(h, m._address, self.data._address, C.byref(cfg), C.byref(log))
         if not run:
             raise _abi.UnsupportedError("fused MuJoCo loop: MuJoCo's model is not the robot's")

@@ -194,13 +194,14 @@ def make_run_setup(setup, law, reference, law_only: bool = False) -> RunSetup:
         other_q0=np.asarray(ctrl.other_q0, dtype=float),
         joint_limits=int(s.joint_limits),
         **walk,
-        **_push(s),
+        **push_steps(s),
     )
 
 
-def _push(s) -> dict:
-    """The push of ``[push]`` as the loop applies it: its force [N] during the steps k
-    where ``push_time <= k dt < push_time + push_duration`` (stance.run.loop's test)."""
+def push_steps(s) -> dict:
+    """The push of ``[push]`` as the loop applies it: ``push_force`` [N] during the steps
+    ``push_start`` .. ``push_end - 1``, those k where ``push_time <= k dt < push_time +
+    push_duration`` (stance.run.loop's test); {} for none."""
     N = int(round(s.duration / s.dt)) + 1
     if not any(s.push_impulse):
         return {}

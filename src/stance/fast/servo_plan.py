@@ -76,10 +76,7 @@ class ServoRun:
         A["servo_saturated"][:rows] = self.saturated[:rows]
         A["joint_ref"][:rows] = ref.joints_at[tick]
         A["ref_sigma_min"][:rows] = ref.sigma_at[tick]
-        A["servo_goal"][:rows] = ref.goals_at[tick]
-        A["ref_tick_sigma"][:rows] = np.nan
-        A["ref_tick_extension"][:rows] = np.nan
-        A["ref_at_limit"][:rows] = 0.0
+        A["servo_goal"][:rows] = ref.goals_at[tick]  # (the ticks' rows are NaN until here)
         recorder.goals_recorded = True
         for i, tk in enumerate(ref.ticks):
             if i * self.every >= step:
