@@ -67,7 +67,8 @@ class Key:
 
     @property
     def kind(self) -> str:
-        """'float', 'int', 'bool', 'str' or 'path' (a robot file)."""
+        """'float', 'int', 'bool', 'str', 'path' (a robot file) or 'float|str' (a number or
+        a name: ``control.goal_rate``)."""
         if self.field is None:
             return "float"
         t = _FIELD_TYPES[self.field]
@@ -75,6 +76,8 @@ class Key:
             return "int" if "int" in t else "float"
         if self.field == "robot":
             return "path"
+        if set(t.split(" | ")) == {"float", "str"}:  # a rate or a name (control.goal_rate)
+            return "float|str"
         return {"float": "float", "int": "int", "bool": "bool"}.get(t, "str")
 
     @property
@@ -110,6 +113,14 @@ def parse_value(key: Key, text: str, flag: str) -> Any:
     """One value of ``key`` from the command line's text."""
     kind = key.kind
     t = text.strip()
+    if kind == "float|str":  # a number where it is one, else the name as given
+        try:
+            x = float(t)
+        except ValueError:
+            return t
+        if not math.isfinite(x):
+            raise ScenarioError(f"{flag} {key.name}={text}: {t!r} is not a finite number")
+        return x
     if kind in ("float", "int"):
         try:
             x = float(t)
@@ -137,7 +148,8 @@ def typed(key: Key, value: Any, flag: str) -> Any:
     kind = key.kind
     if kind == "bool" and isinstance(value, bool | int):
         return bool(value)
-    if kind in ("float", "int") and isinstance(value, int | float) and not isinstance(value, bool):
+    numeric = kind in ("float", "int", "float|str")
+    if numeric and isinstance(value, int | float) and not isinstance(value, bool):
         return parse_value(key, repr(value), flag)
     raise ScenarioError(f"{flag} {key.name}: got {value!r}; valid: a {kind} value")
 
