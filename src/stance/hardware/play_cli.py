@@ -16,12 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from stance.errors import TrajectoryFileError
 from stance.hardware import budget as bb
 from stance.hardware import options as o
-from stance.hardware import protocol as p
 from stance.hardware import servo_settings, session
 from stance.hardware.bus import port_info
+from stance.hardware.dry_run import check_budget, estimated_rate
 from stance.hardware.player import PlayOptions, PlayReport, play
 from stance.hardware.schedule import check_trajectory, plan
 from stance.hardware.servo_map import ServoMap
@@ -38,8 +37,7 @@ def _estimated_rate(args: argparse.Namespace, smap: ServoMap, traj: JointTraject
     if args.port is not None:
         info = port_info(args.port)
         latency = info.latency if info.latency is not None else bb.ASSUMED_LATENCY
-    cost = bb.read_time(smap, p.WATCH_LENGTH, bb.FACTORY_RETURN_DELAY, latency)
-    return max(bb.MIN_RATE, bb.sustainable_rate(smap, cost))
+    return estimated_rate(smap, latency)
 
 
 def _motion_options(args: argparse.Namespace, smap: ServoMap, ramp_flag: str) -> PlayOptions:
@@ -56,18 +54,6 @@ def _motion_options(args: argparse.Namespace, smap: ServoMap, ramp_flag: str) ->
     )
 
 
-def _check_budget(traj: JointTrajectory, opt: PlayOptions, rate: float, given: bool) -> None:
-    flag = "--speed-scale" if opt.speed_scale != 1.0 else "--rate" if given else ""
-    if flag:
-        bb.check_play_rows(traj.duration, opt.speed_scale, rate, flag)
-    elif bb.play_rows(traj.duration, 1.0, rate) > bb.MAX_PLAY_ROWS:
-        raise TrajectoryFileError(
-            f"{traj.source}: the motion lasts {traj.duration:.3g} s = "
-            f"{bb.play_rows(traj.duration, 1.0, rate):.3g} rows at {rate:g} Hz, above the cap "
-            f"of {bb.MAX_PLAY_ROWS} rows a play may have (split it, or give a lower --rate)"
-        )
-
-
 def play_command(args: argparse.Namespace) -> int:
     desc, smap = session.robot(args)
     session.check_bus_options(args)
@@ -75,7 +61,7 @@ def play_command(args: argparse.Namespace) -> int:
     traj = load_joint_trajectory(args.trajectory, smap.joint_names)
     check_trajectory(traj, smap, opt.speed_scale)
     rate = _estimated_rate(args, smap, traj)
-    _check_budget(traj, opt, rate, args.rate is not None)
+    check_budget(traj, opt.speed_scale, rate, args.rate is not None)
     print(
         f"{traj.source}: {len(traj.t)} rows over {traj.duration:.3f} s (file rate "
         f"{traj.rate:.1f} Hz); within limits and loaded speeds at x{opt.speed_scale:g}"
