@@ -179,6 +179,19 @@ def simulated_goal_rate(summary: dict[str, Any]) -> float:
     return 0.0
 
 
+def write_trajectory(run, path: Path) -> None:
+    """The run's ``joint_trajectory.csv`` (what ``stance robot play`` reads) at ``path``."""
+    every = int(round(run.log.meta["control_dt"] / run.log.meta["dt"]))
+    header, rows = joint_trajectory_rows(run.log, every)
+    with open(path, "w") as fh:
+        if isinstance(run.log.meta.get("servo_bus"), dict):
+            fh.write(servo_line(run.log.meta["servo_bus"]) + "\n")
+        fh.write(simulated_line(simulated_goal_rate(run.summary)) + "\n")
+        fh.write(",".join(header) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{x:.6f}" if i == 0 else f"{x:.8f}" for i, x in enumerate(r)) + "\n")
+
+
 def write_run(
     run,
     out: str | Path,
@@ -193,17 +206,7 @@ def write_run(
     with ``--overwrite``."""
     with atomic_folder(out, kind, overwrite=overwrite) as tmp:
         run.log.save(tmp / "log.npz")
-        every = int(round(run.log.meta["control_dt"] / run.log.meta["dt"]))
-        header, rows = joint_trajectory_rows(run.log, every)
-        with open(tmp / "joint_trajectory.csv", "w") as fh:
-            if isinstance(run.log.meta.get("servo_bus"), dict):
-                fh.write(servo_line(run.log.meta["servo_bus"]) + "\n")
-            fh.write(simulated_line(simulated_goal_rate(run.summary)) + "\n")
-            fh.write(",".join(header) + "\n")
-            for r in rows:
-                fh.write(
-                    ",".join(f"{x:.6f}" if i == 0 else f"{x:.8f}" for i, x in enumerate(r)) + "\n"
-                )
+        write_trajectory(run, tmp / "joint_trajectory.csv")
         names = ["summary.json", "log.npz", "joint_trajectory.csv"]
         if figures:
             from stance.report.figures import write_figures
