@@ -20,9 +20,16 @@ from typing import Any
 from stance.budgets import MAX_RUNS, MAX_STEPS
 from stance.errors import ScenarioError
 from stance.scenario import Scenario, load_scenario, shipped_scenarios
-from stance.sweep.execute import DaskExecutor, Executor, InProcess, batch_size, make_batches
+from stance.sweep.execute import (
+    BatchFn,
+    DaskExecutor,
+    Executor,
+    InProcess,
+    batch_size,
+    make_batches,
+)
 from stance.sweep.plan import Definition, RandomAxis, axis_from_values, prepare, resolve_key
-from stance.sweep.runner import Job
+from stance.sweep.runner import Job, run_batch
 from stance.sweep.store import DONE, SweepFolder, check_kept
 
 
@@ -121,17 +128,21 @@ def _result_columns(d: Definition) -> list[str]:
 
 
 def make_executor(
-    workers: int | None = None, scheduler: str | None = None, client: Any = None
+    workers: int | None = None,
+    scheduler: str | None = None,
+    client: Any = None,
+    fn: BatchFn = run_batch,
 ) -> Executor:
     """This process (nothing given), a LocalCluster of ``workers`` processes, the cluster of
-    ``scheduler`` (an address), or a Dask ``client`` of yours (left open)."""
+    ``scheduler`` (an address), or a Dask ``client`` of yours (left open); each batch run by
+    ``fn`` (a sweep's runs; ``stance tune`` gives its trials')."""
     if client is not None:
-        return DaskExecutor(client, owns_client=False)
+        return DaskExecutor(client, owns_client=False, fn=fn)
     if scheduler is not None:
-        return DaskExecutor.connect(scheduler)
+        return DaskExecutor.connect(scheduler, fn=fn)
     if workers is not None:
-        return DaskExecutor.local(workers)
-    return InProcess()
+        return DaskExecutor.local(workers, fn=fn)
+    return InProcess(fn)
 
 
 def sweep(
