@@ -21,6 +21,14 @@ def finite_float(text: str) -> float:
     return x
 
 
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    x = finite_float(text)
+    if not x > 0:
+        raise argparse.ArgumentTypeError(f"got {text!r}; valid: a number > 0")
+    return x
+
+
 def goal_rate(text: str) -> float | str:
     """``player`` (robot play's rate for the robot file's bus), 0 (every step) or >= 1 [Hz]."""
     if text == "player":

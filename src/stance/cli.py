@@ -80,6 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
         "stance.sim_cli",
         "stance.walk_cli",
         "stance.sweep",
+        "stance.tune.cli",
         "stance.hardware.cli",
         "stance.report.compare",
         "stance.view.cli",
