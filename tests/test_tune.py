@@ -189,3 +189,15 @@ def test_trials_on_a_local_dask_cluster(tmp_path):
 def test_the_errors_of_a_space_name_the_flag():
     with pytest.raises(ScenarioError, match="--space"):
         parse_dim("walk.stride")
+
+
+def test_a_perturbation_the_simulation_refuses_counts_against_the_trial(tmp_path):
+    """Goals at 3 Hz cannot follow the walk (the player's resampling refuses it): that
+    perturbation is refused, said in its column, and the trial is infeasible, not an error."""
+    out = tmp_path / "t"
+    args = ["--steps", "2", "--perturb", "nominal:", "--perturb", "crawl:control.goal_rate=3"]
+    assert main(["tune", "--trials", "1", "--out", str(out), *args, "--quiet"]) == 1
+    f = pd.read_parquet(out / "trials.parquet")
+    assert f["status"][0] == "ok" and f["refused"][0] == 1 and not f["feasible"][0]
+    assert "resampl" in f["crawl.refused"][0] or "rad from the file" in f["crawl.refused"][0]
+    assert f["speed_mps"][0] == 0.0 and f["nominal.steps_planned"][0] == 2

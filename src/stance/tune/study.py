@@ -4,8 +4,8 @@ The study (Optuna's NSGA-II, two objectives maximised, the constraints of
 :mod:`stance.tune.trial` through its ``constraints_func``: a trial that breaks one is
 dominated by every one that breaks none) lives in ``DIR/study.journal`` (Optuna's journal
 file storage: no database), so ``--resume`` continues it: the trials it holds count
-towards ``--trials``, and trials an interruption left running are marked failed
-("interrupted") and asked again. Trials go out in waves of as many as the executor has
+towards ``--trials``, and trials an interruption left running are marked failed (their
+values are asked again as new trials by the sampler). Trials go out in waves of as many as the executor has
 workers (:func:`stance.sweep.api.make_executor`: this process, a local Dask cluster, or a
 scheduler's), each told to the study as its wave ends; every finished trial's row is kept in
 the study (its ``row`` attribute) and ``DIR/trials.parquet`` is written again from the study
@@ -30,7 +30,7 @@ from stance.tune.trial import OBJECTIVES, TuneJob
 STUDY = "stance-tune"
 JOURNAL = "study.journal"
 TABLE = "trials.parquet"
-INTERRUPTED = "interrupted"
+FLOOR = -1.0  # [m/s, m] the least objective told to the study (the row keeps -inf)
 
 
 def _constraints(trial: Any) -> list[float]:
@@ -105,7 +105,8 @@ def _tell(study, trial, row: dict[str, Any], job: TuneJob) -> None:
         study.tell(trial, state=optuna.trial.TrialState.FAIL)
         return
     trial.set_user_attr("constraints", [float(row[c]) for c in job.constraint_names])
-    study.tell(trial, [float(row[k]) for k in OBJECTIVES])
+    # told finite: a walk with no ZMP margin at all (refused, or never loaded) at FLOOR
+    study.tell(trial, [max(float(row[k]), FLOOR) for k in OBJECTIVES])
 
 
 def _json_safe(row: dict[str, Any]) -> dict[str, Any]:

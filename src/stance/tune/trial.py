@@ -17,15 +17,20 @@ the servos' continuous budget), and for the whole trial:
   their actuators' limits or with the ZMP outside the soles (``within_limits`` false);
   ``unplayable``, 1 where ``stance robot play`` would refuse the plan's file at speed 1
   (:func:`stance.hardware.dry_run.dry_run`; the plan is the same on every perturbation, so
-  the first walk's file is checked), with the refusal in ``play_refusal``; and with a
-  torque budget (``--torque-budget R``) ``over_budget``, the worst torque ratio less R.
+  the first walk's file is checked), with the refusal in ``play_refusal``; ``refused``,
+  the perturbations whose walk the simulation refused (``P.refused`` says why: goals a
+  slower bus cannot play, for one), each counting as a walk with no speed and no margin;
+  and with a torque budget (``--torque-budget R``) ``over_budget``, the worst torque ratio
+  less R.
 
-A trial whose scenario is refused (a stride the planner cannot place, say) is a row with
-``status`` "error" and its reason; the search sees it failed.
+A trial whose scenario is refused (a stride the planner cannot place, say, or a walk the
+plan's own robot refuses) is a row with ``status`` "error" and its reason; the search sees
+it failed.
 """
 
 from __future__ import annotations
 
+import math
 import tempfile
 import time
 from dataclasses import dataclass
@@ -38,7 +43,7 @@ from stance.sweep.runner import Batch, Job, robot_of, simulate_world, worker_nam
 from stance.tune.space import Dim, Perturbation
 
 OBJECTIVES = ("speed_mps", "zmp_margin_m")  # both maximised
-CONSTRAINTS = ("falls", "stumbles", "outside_limits", "unplayable")
+CONSTRAINTS = ("falls", "stumbles", "outside_limits", "unplayable", "refused")
 
 
 @dataclass(frozen=True)
@@ -104,27 +109,40 @@ def evaluate(job: TuneJob, number: int, values: tuple[Any, ...]) -> dict[str, An
     row |= {"status": "ok", "error": None}
     params = {d.key: v for d, v in zip(job.dims, values, strict=True)}
     walks: dict[str, dict[str, Any]] = {}
+    refused: dict[str, str] = {}
     try:
-        for i, p in enumerate(job.perturbations):
+        for p in job.perturbations:
             designed, world, scales = apply(job.scenario, params | dict(p.values))
             robot = robot_of(designed.robot)
-            if scales or world is not designed:
-                run = simulate_world(designed, world, robot, scales, job.step)
-            else:
-                run = simulate(designed, robot, step=job.step)
+            try:
+                if scales or world is not designed:
+                    run = simulate_world(designed, world, robot, scales, job.step)
+                else:
+                    run = simulate(designed, robot, step=job.step)
+            except StanceError as exc:  # this robot's bus cannot play the goals, say
+                if not job.perturbations[0].values and p is job.perturbations[0]:
+                    raise  # the plan's own robot: the trial itself is refused
+                refused[p.name] = f"{type(exc).__name__}: {exc}"
+                continue
             walks[p.name] = _walk_columns(run.summary)
-            if i == 0:
+            if "play_refusal" not in row:
                 row["play_refusal"] = play_refusal(run, robot)
+        if not walks:
+            raise StanceError(
+                f"every perturbation refused the walk; the first: {next(iter(refused.values()))}"
+            )
     except StanceError as exc:
         row |= {"status": "error", "error": f"{type(exc).__name__}: {exc}"}
     except Exception as exc:  # a bug, or a library's error: the row says which
         row |= {"status": "error", "error": f"{type(exc).__name__}: {exc}"}
     for name, cols in walks.items():
         row |= {f"{name}.{k}": v for k, v in cols.items()}
+    row |= {f"{name}.refused": why for name, why in refused.items()}
     if row["status"] == "ok":
         w = list(walks.values())
-        row["speed_mps"] = min(c["speed_mps"] for c in w)
-        row["zmp_margin_m"] = min(c["zmp_margin_m"] for c in w)
+        row["speed_mps"] = 0.0 if refused else min(c["speed_mps"] for c in w)
+        row["zmp_margin_m"] = -math.inf if refused else min(c["zmp_margin_m"] for c in w)
+        row["refused"] = len(refused)
         row["falls"] = sum(c["fell"] or c["steps_completed"] < c["steps_planned"] for c in w)
         row["stumbles"] = sum(c["stumbled"] for c in w)
         row["outside_limits"] = sum(not c["within_limits"] for c in w)
