@@ -194,7 +194,7 @@ def test_a_run_beside_a_crashing_run_is_not_lost(tmp_path, compiled_library):
 
 def test_scheduler_and_worker_as_their_own_processes(tmp_path, capsys, compiled_library):
     """The README's multi-machine recipe on localhost: `dask scheduler`, `dask worker`,
-    then `stance sweep --scheduler ADDRESS`."""
+    then `stance sweep --scheduler ADDRESS` and `stance tune --scheduler ADDRESS`."""
     file = tmp_path / "scheduler.json"
     logs = (tmp_path / "scheduler.log").open("w"), (tmp_path / "worker.log").open("w")
     sched = subprocess.Popen(
@@ -226,6 +226,14 @@ def test_scheduler_and_worker_as_their_own_processes(tmp_path, capsys, compiled_
         robot = RobotModel.load()
         for _, row in df.iterrows():
             assert_row_equals(row, simulate(_short(dx=row["dx"]), robot).summary)
+        # stance tune on the same cluster: its trials are the worker's
+        tune = tmp_path / "tune"
+        argv = ["tune", "--trials", "2", "--steps", "2", "--perturb", "nominal:", "--population",
+                "2", "--scheduler", address, "--out", str(tune), "--quiet"]  # fmt: skip
+        assert main(argv) in (0, 1)  # 1: no trial met every constraint
+        trials = pd.read_parquet(tune / "trials.parquet")
+        assert list(trials["trial"]) == [0, 1] and (trials["status"] == "ok").all()
+        assert (trials["worker"].str.split(":").str[1] != str(os.getpid())).all()
     finally:
         for p in (worker, sched):  # the processes this test started, by their id
             if p is not None:
