@@ -246,3 +246,16 @@ def test_a_walk_far_outside_the_robots_limits_is_not_done(tmp_path, capsys):
     assert "the ZMP leaves the support polygon by up to " in got["zmp"]["detail"]
     assert "walk: 2 of 2 steps, no fall, but NOT a walk this robot can do" in printed
     assert "no fall\n" not in printed
+
+
+def test_a_walk_whose_duration_is_no_whole_count_of_steps_completes_its_last_step():
+    """A step time of 0.6119 s makes the walk last 3.91332 s: the run's last row is at
+    3.913 s (the duration rounded to whole steps, run.loop), and its last step is still
+    completed (it was counted 2 of 3 before: the last row half a step short of the
+    duration)."""
+    s = load_scenario("walk").with_overrides(walk_steps=3, walk_step_time=0.6119, **SERVO)
+    s = s.with_overrides(duration=gait_of(s).duration)
+    run = simulate(s)
+    assert run.log["t"][-1] < s.duration  # the case: the last row before the duration
+    assert not run.summary["fell"]
+    assert run.summary["steps_completed"] == run.summary["steps_planned"] == 3

@@ -203,12 +203,16 @@ def walk_metrics(
     t_ok = t[-1] if t_fall is None else t_fall
     done = 0
     per_step = []
+    # the run's last row is the duration in whole steps (rounded: within half a step of it)
+    late = 0.5 * float(log.meta.get("dt", 0.0)) + 1e-9
     for i, st in enumerate(steps):
-        after = steps[i + 1]["t_lift"] if i + 1 < len(steps) else duration
+        last = i + 1 == len(steps)
+        after = duration if last else steps[i + 1]["t_lift"]
         k = feet.index(st["foot"])
         swing = _window(t, st["t_lift"], st["t_land"])
         stance = _window(t, st["t_land"], after)
-        row = {"foot": st["foot"], "t_land": st["t_land"], "reached": bool(t_ok >= after - 1e-9)}
+        reached = t_ok >= after - (late if last else 1e-9)
+        row = {"foot": st["foot"], "t_land": st["t_land"], "reached": bool(reached)}
         if row["reached"]:
             done += 1
         if swing.any():
