@@ -101,14 +101,19 @@ def test_a_study_writes_a_row_per_trial_the_front_and_the_best_walk(study):
     frame = pd.read_parquet(out / "trials.parquet")
     assert list(frame["trial"]) == [0, 1, 2]
     assert (frame["status"] == "ok").all(), frame["error"]
-    for p in ("nominal", "slippery"):
-        assert (frame[f"{p}.steps_planned"] == 2).all()
-    # the objectives are the worst of the perturbations', the constraints their counts
-    worst = np.minimum(frame["nominal.speed_mps"], frame["slippery.speed_mps"])
-    assert np.array_equal(frame["speed_mps"], worst)
-    fell = (frame["nominal.fell"] | (frame["nominal.steps_completed"] < 2)).astype(int)
-    fell += (frame["slippery.fell"] | (frame["slippery.steps_completed"] < 2)).astype(int)
-    assert np.array_equal(frame["falls"], fell)
+    assert (frame["nominal.steps_planned"] == 2).all()
+    # the objectives are the worst of the walked perturbations', the constraints their
+    # counts, a perturbation not walked (the first broke a constraint) counted as failing
+    for _, r in frame.iterrows():
+        broken = r["nominal.fell"] or r["nominal.stumbled"] or not r["nominal.within_limits"]
+        broken = broken or r["nominal.steps_completed"] < 2
+        assert r["skipped"] == (1 if broken else 0)
+        walked = ["nominal"] + ([] if broken else ["slippery"])
+        assert r["speed_mps"] == min(r[f"{p}.speed_mps"] for p in walked)
+        fell = sum(bool(r[f"{p}.fell"] or r[f"{p}.steps_completed"] < 2) for p in walked)
+        assert r["falls"] == fell + r["skipped"]
+        if broken:
+            assert pd.isna(r.get("slippery.speed_mps"))
     assert np.array_equal(frame["unplayable"], frame["play_refusal"].notna().astype(int))
     assert (out / "pareto.png").stat().st_size > 10_000
     feasible = frame[frame["feasible"]]
@@ -124,8 +129,10 @@ def test_a_study_writes_a_row_per_trial_the_front_and_the_best_walk(study):
 
 def test_a_trials_scenario_file_walks_again_as_the_tuner_saw_it(study, tmp_path):
     """A trial's scenario file (what best.toml is, for the fastest feasible one; here trial
-    0's, feasible or not) walked by ``stance walk`` is the tuner's nominal walk: the same run
-    (MuJoCo in one process on one machine is deterministic: the speed to 1e-12 m/s)."""
+    0's, feasible or not) walked by ``stance walk`` is the tuner's nominal walk: the same
+    scenario, so the same walk to a physical scale (1 mm/s: the plan's Python parts run on
+    numpy, whose threaded BLAS may round differently from run to run, and a walk on the
+    servos can amplify that; on an icy floor two runs in one process differed by 0.03 rad)."""
     import argparse
     import json
 
@@ -144,7 +151,7 @@ def test_a_trials_scenario_file_walks_again_as_the_tuner_saw_it(study, tmp_path)
     rc = main(["walk", str(tmp_path / "trial.toml"), "--out", str(run), "--no-figures", "--quiet"])
     assert rc in (0, 1)  # 1: a walk outside its limits, which trial 0 may be
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["speed_mps"] == pytest.approx(row["nominal.speed_mps"], abs=1e-12)
+    assert summary["speed_mps"] == pytest.approx(row["nominal.speed_mps"], abs=1e-3)
     assert summary["steps_completed"] == row["nominal.steps_completed"]
 
 
@@ -201,3 +208,23 @@ def test_a_perturbation_the_simulation_refuses_counts_against_the_trial(tmp_path
     assert f["status"][0] == "ok" and f["refused"][0] == 1 and not f["feasible"][0]
     assert "resampl" in f["crawl.refused"][0] or "rad from the file" in f["crawl.refused"][0]
     assert f["speed_mps"][0] == 0.0 and f["nominal.steps_planned"][0] == 2
+
+
+def test_every_perturbation_is_walked_with_walk_all(tmp_path):
+    """The first perturbation a floor with a twentieth of the friction (the walk leaves its
+    limits there: measured, the ZMP 16 mm outside): without --walk-all the second is not
+    walked and counts as failing; with it, both walks are in the row."""
+    icy = ["--perturb", "icy:robot.friction_scale=0.05", "--perturb", "nominal:"]
+    args = ["--steps", "2", *icy, "--population", "2", "--quiet"]
+    for flag, skipped in (("--walk-all", 0), ("--quiet", 1)):
+        out = tmp_path / flag
+        assert main(["tune", "--trials", "1", "--out", str(out), flag, *args]) == 1
+        r = pd.read_parquet(out / "trials.parquet").iloc[0]
+        assert not r["icy.within_limits"]  # the case: the first walk broke a constraint
+        assert r["skipped"] == skipped
+        assert (
+            (r["nominal.steps_planned"] == 2)
+            if not skipped
+            else pd.isna(r.get("nominal.steps_planned"))
+        )
+        assert r["outside_limits"] >= 1 + skipped

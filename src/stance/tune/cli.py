@@ -64,6 +64,7 @@ def _tune(args: argparse.Namespace) -> int:
         dims=dims,
         perturbations=perturbations,
         torque_budget=args.torque_budget,
+        early_stop=not args.walk_all,
     )
     out = Path(args.out) if args.out is not None else Path("runs") / f"{s.name}-tune"
     if out.exists() and not out.is_dir():
@@ -125,6 +126,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="footsteps of each walk (default: the scenario's)")  # fmt: skip
     p.add_argument("--torque-budget", type=positive_float, metavar="R",
                    help="also keep the worst RMS torque within R x the servos' budget")  # fmt: skip
+    p.add_argument("--walk-all", action="store_true",
+                   help="walk every perturbation even where the first one fails")  # fmt: skip
     p.add_argument("--population", type=positive_int, default=16, metavar="P",
                    help="NSGA-II's population (default 16)")  # fmt: skip
     p.add_argument("--seed", type=seed, default=0, metavar="S", help="the sampler's (default 0)")

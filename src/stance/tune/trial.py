@@ -23,6 +23,12 @@ the servos' continuous budget), and for the whole trial:
   and with a torque budget (``--torque-budget R``) ``over_budget``, the worst torque ratio
   less R.
 
+Early stop (``--walk-all`` turns it off): where the first perturbation's walk breaks a
+walk constraint (falls, stumbles or leaves its limits), the trial is infeasible whatever the
+others do, so they are not walked (``skipped``); each counts as breaking every walk
+constraint (pessimistic: the search's measure of how infeasible a trial is stays a count
+over every perturbation), and the objectives are the walked one's.
+
 A trial whose scenario is refused (a stride the planner cannot place, say, or a walk the
 plan's own robot refuses) is a row with ``status`` "error" and its reason; the search sees
 it failed.
@@ -54,6 +60,7 @@ class TuneJob(Job):
     dims: tuple[Dim, ...] = ()
     perturbations: tuple[Perturbation, ...] = ()
     torque_budget: float | None = None
+    early_stop: bool = True  # the other perturbations not walked once the first one fails
 
     @property
     def constraint_names(self) -> tuple[str, ...]:
@@ -75,6 +82,15 @@ def _walk_columns(summary: dict[str, Any]) -> dict[str, Any]:
         "zmp_margin_m": float(min(margins)) if margins else float("-inf"),
         "torque_rms_ratio": float(torque.get("rms_ratio_max", float("nan"))),
     }
+
+
+def _fell(c: dict[str, Any]) -> bool:
+    return bool(c["fell"] or c["steps_completed"] < c["steps_planned"])
+
+
+def _broken(c: dict[str, Any]) -> bool:
+    """The walk breaks one of the walk's constraints (a fall, a stumble, a limit)."""
+    return _fell(c) or c["stumbled"] or not c["within_limits"]
 
 
 def play_refusal(run, robot) -> str | None:
@@ -110,6 +126,7 @@ def evaluate(job: TuneJob, number: int, values: tuple[Any, ...]) -> dict[str, An
     params = {d.key: v for d, v in zip(job.dims, values, strict=True)}
     walks: dict[str, dict[str, Any]] = {}
     refused: dict[str, str] = {}
+    skipped: list[str] = []
     try:
         for p in job.perturbations:
             designed, world, scales = apply(job.scenario, params | dict(p.values))
@@ -127,6 +144,9 @@ def evaluate(job: TuneJob, number: int, values: tuple[Any, ...]) -> dict[str, An
             walks[p.name] = _walk_columns(run.summary)
             if "play_refusal" not in row:
                 row["play_refusal"] = play_refusal(run, robot)
+            if job.early_stop and len(walks) == 1 and _broken(walks[p.name]):
+                skipped = [q.name for q in job.perturbations if q is not p]
+                break
         if not walks:
             raise StanceError(
                 f"every perturbation refused the walk; the first: {next(iter(refused.values()))}"
@@ -143,9 +163,11 @@ def evaluate(job: TuneJob, number: int, values: tuple[Any, ...]) -> dict[str, An
         row["speed_mps"] = 0.0 if refused else min(c["speed_mps"] for c in w)
         row["zmp_margin_m"] = -math.inf if refused else min(c["zmp_margin_m"] for c in w)
         row["refused"] = len(refused)
-        row["falls"] = sum(c["fell"] or c["steps_completed"] < c["steps_planned"] for c in w)
-        row["stumbles"] = sum(c["stumbled"] for c in w)
-        row["outside_limits"] = sum(not c["within_limits"] for c in w)
+        # a perturbation not walked (early stop) counts as breaking every walk's constraint
+        row["falls"] = sum(_fell(c) for c in w) + len(skipped)
+        row["stumbles"] = sum(c["stumbled"] for c in w) + len(skipped)
+        row["outside_limits"] = sum(not c["within_limits"] for c in w) + len(skipped)
+        row["skipped"] = len(skipped)
         row["unplayable"] = 0 if row.get("play_refusal") is None else 1
         row["torque_rms_ratio"] = max(c["torque_rms_ratio"] for c in w)
         if job.torque_budget is not None:
