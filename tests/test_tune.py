@@ -174,6 +174,14 @@ def test_a_resume_without_a_study_is_refused(tmp_path, capsys):
     assert "no study there" in capsys.readouterr().err
 
 
+def test_a_folder_of_other_files_is_not_written_into(tmp_path, capsys):
+    (tmp_path / "trials.parquet").write_text("mine")
+    assert main(["tune", "--trials", "1", "--out", str(tmp_path), *SMALL]) == 2
+    assert "holds other files and no study" in capsys.readouterr().err
+    assert [p.name for p in tmp_path.iterdir()] == ["trials.parquet"]
+    assert (tmp_path / "trials.parquet").read_text() == "mine"
+
+
 def test_a_trial_the_planner_refuses_is_an_error_row_not_a_crash(tmp_path):
     """A stride the walk refuses (beyond 0.5 m): the row says why; the study goes on."""
     out = tmp_path / "t"

@@ -48,7 +48,7 @@ def _tune(args: argparse.Namespace) -> int:
     from stance.sweep.cli import check_cluster_options
     from stance.tune.report import pareto, plot_front, write_best
     from stance.tune.space import parse_perturbations, parse_space
-    from stance.tune.study import open_study, run_study
+    from stance.tune.study import JOURNAL, open_study, run_study
     from stance.tune.trial import TuneJob, run_trials
 
     if args.workers is not None and args.scheduler is not None:
@@ -69,6 +69,11 @@ def _tune(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else Path("runs") / f"{s.name}-tune"
     if out.exists() and not out.is_dir():
         raise ScenarioError(f"--out {out}: not a folder; valid: a folder (made if absent)")
+    if out.is_dir() and not (out / JOURNAL).exists() and any(out.iterdir()):
+        raise ScenarioError(
+            f"--out {out}: holds other files and no study; valid: a new or empty folder, or "
+            "a folder stance tune wrote (with --resume)"
+        )
     out.mkdir(parents=True, exist_ok=True)
     study = open_study(out, job, args.population, args.seed, args.resume)
     executor = make_executor(args.workers, args.scheduler, fn=run_trials)
