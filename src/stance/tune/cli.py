@@ -106,6 +106,13 @@ def _tune(args: argparse.Namespace) -> int:
     print(f"tune: {len(front)} on the front; the fastest: trial {best['trial']}, "
           f"{best['speed_mps']:.4f} m/s, ZMP margin {1000 * best['zmp_margin_m']:.1f} mm "
           f"({values})")  # fmt: skip
+    for p in perturbations:  # how robust it is: each robot's walk
+        print(f"    {p.name}: {best[f'{p.name}.speed_mps']:.4f} m/s, ZMP margin "
+              f"{1000 * best[f'{p.name}.zmp_margin_m']:.1f} mm, torque "
+              f"{best[f'{p.name}.torque_rms_ratio']:.2f} x the continuous budget "
+              f"({p.describe()})")  # fmt: skip
+    found = int(frame.loc[frame["trial"] == best["trial"]].index[0]) + 1
+    print(f"  found at trial {found} of {len(frame)}")
     print(f"  written: {out / 'best.toml'} (stance walk {out / 'best.toml'})")
     return 0
 
