@@ -257,5 +257,5 @@ def test_a_walk_whose_duration_is_no_whole_count_of_steps_completes_its_last_ste
     s = s.with_overrides(duration=gait_of(s).duration)
     run = simulate(s)
     assert run.log["t"][-1] < s.duration  # the case: the last row before the duration
-    assert not run.summary["fell"]
+    assert not run.summary["fell"] and run.summary["completed"]  # the run too (it said not)
     assert run.summary["steps_completed"] == run.summary["steps_planned"] == 3

@@ -105,7 +105,8 @@ def summarize(
         engine=s.engine,
         actuation=s.actuation,
         step=step,
-        completed=bool(completed and n and log["t"][-1] >= s.duration - 1e-9),
+        # the loop runs the duration rounded to whole steps: its last row within dt / 2 of it
+        completed=bool(completed and n and log["t"][-1] >= s.duration - 0.5 * s.dt - 1e-9),
         failure=failure,
         t_end=float(log["t"][-1]) if n else 0.0,
         zmp_inside_support=bool(np.all(np.isfinite(margin)) and np.all(margin > 0)),
