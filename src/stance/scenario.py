@@ -132,6 +132,7 @@ class Scenario:
     walk_clearance: float = 0.005  # [m] between the soles, in the floor's plane
     walk_zmp_margin: float = 0.01  # [m] the planned ZMP stays this far inside the support
     walk_preview: float = 1.6  # [s] the preview horizon of the LIPM's preview control
+    walk_adapt: bool = False  # DCM step adjustment from the measured state (stance.walk.adapt)
     walk_leg_length: float = 0.0  # [m] the leg [walk] is written for (0: this robot's), see
     # stance.walk.scale: another robot walks it scaled by Froude similarity
     # a push on the torso ([push]): impulse [N s] (world x, y, z) over duration from time
@@ -223,6 +224,7 @@ FLAGS = (
     "servo_feedforward",
     "mj_settle",
     "joint_limits",
+    "walk_adapt",
 )  # booleans
 Q0_LAYOUT = "base roll, pitch, yaw [rad], base x, y, z [m], then every joint [rad]"
 BASE_POSITION = 100.0  # [m] |x|, |y|, |z| of the base in q0

@@ -100,6 +100,7 @@ TABLES: dict[str, dict[str, str]] = {
         "zmp_margin": "walk_zmp_margin",
         "preview": "walk_preview",
         "leg_length": "walk_leg_length",
+        "adapt": "walk_adapt",
     },
     "push": {"time": "push_time", "duration": "push_duration", "impulse": "push_impulse"},
     "qp": {

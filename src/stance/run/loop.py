@@ -83,7 +83,9 @@ def choose_engine(setup: Setup, law: Law, step: str, fused_ok: bool = True) -> E
     if step == "python":
         return ENGINES[s.engine].from_setup(setup)
     fused = FUSED[s.engine]
-    reason = fused.supports(setup)
+    from stance.walk.adapt_run import unsupported
+
+    reason = unsupported(setup) or fused.supports(setup)
     if reason is None and not fused_ok:
         reason = "a per-step callback (on_step) needs the step-by-step loop"
     if reason is None:
@@ -113,8 +115,8 @@ def choose_law(setup: Setup, law: Law, engine: Engine, step: str, fused: bool = 
     joints ahead (:func:`stance.run.setup.make_reference`). The summary's ``law_step``
     says which."""
     s = setup.scenario
-    if step == "python" or (fused and isinstance(engine, FusedEngine)):
-        return law
+    if step == "python" or (fused and isinstance(engine, FusedEngine)) or s.walk_adapt:
+        return law  # an adaptive walk's references change as it goes: the Python law's
     from stance.fast.law import CompiledLaw, unavailable_reason
 
     if unavailable_reason(setup) is not None:
@@ -179,7 +181,14 @@ def closed_loop(
     out = act.control(0.0, q, v, contacts)
     sigma0 = np.array([out.command.feet[f].sigma_min for f in feet])
     ref = make_reference(setup, sigma0, contacts, law)
-    stream, ref, stream_info = servo_goals(setup, ref, n_steps, every)
+    adapter, goals_of = None, None
+    if s.walk_adapt and setup.plan.kind == "walk":  # the plan runs with the run
+        from stance.walk.adapt_run import online
+
+        stream, ref, adapter, goals_of = online(setup, ref, n_steps, every)
+        stream_info = None
+    else:
+        stream, ref, stream_info = servo_goals(setup, ref, n_steps, every)
     solved = ref if isinstance(ref, SolvedReference) else None  # the law's solve (torques)
     try:
         settle = engine.settle()
@@ -206,6 +215,8 @@ def closed_loop(
             contacts = _switch(setup, engine, rec, contacts, schedule.phases[phase].contacts, k)
             q, v = engine.state()
             rec.start_phase(t, contacts.feet, q)
+        if adapter is not None and k % every == 0:
+            adapter.on_cycle(t, q, v)  # the footsteps from the robot's state, then the law
         if (k % every == 0 and k > 0) or switched:
             out = act.control(t, q, v, contacts)
         goal, speed = stream.at(t, ref.goals) if stream is not None else (ref.goals, None)
@@ -240,8 +251,12 @@ def closed_loop(
     extra["law_step"] = "compiled" if getattr(law, "compiled", False) else "python"
     if solved is not None and solved.servo is not None and k_last >= 0:
         stream_info = _solved_goals(setup, rec, k_last + 1, every)
+    if goals_of is not None:
+        stream_info = goals_of()
     if stream_info is not None:
         extra["servo_goals"] = stream_info
+    if adapter is not None:
+        extra["adapt"] = adapter.summary()
     return finish(setup, rec, k_last + 1, ending, wall0, "python", engine, extra, act)
 
 

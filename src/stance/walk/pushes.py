@@ -1,5 +1,5 @@
 """Pushes on a walk: the largest impulse it survives, per direction and phase (issue 27
-item 2: the measurement; step adjustment, which it is for, is not built yet).
+item 2), with and without the step adapter (``[walk] adapt``, :mod:`stance.walk.adapt`).
 
 A push is ``[push]``'s: a constant force on the base body's centre of mass for
 ``PUSH_DURATION`` (0.05 s), world axes, its impulse the force times the duration. Cases, on
@@ -24,7 +24,9 @@ impulse is also given as the velocity change it makes, ``J / m``, in units of
 of any size (issue 27: a DCM step adapter on iCub about 0.10).
 
 ``python -m stance.walk.pushes`` prints the table of the shipped walk in MuJoCo on the
-servos at the player's goal rate (``stance.walk.bench.SERVO``) and writes it as JSON.
+servos at the player's goal rate (``stance.walk.bench.SERVO``) and writes it as JSON;
+``--adapt on|off|both`` (default ``off``: the open-loop walk) says with which ``[walk]
+adapt`` (an adaptive walk runs the Python loop: about 6 s a run instead of 0.5).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ PUSH_DURATION = 0.05  # [s]
 FRACTIONS = {"early": 0.2, "mid": 0.5, "late": 0.8}  # of the single support's free time
 DIRECTIONS = ("forward", "backward", "inward", "outward")
 G = 9.81  # [m/s^2]
+ADAPT = {"off": (False,), "on": (True,), "both": (False, True)}  # --adapt
 
 
 @dataclass(frozen=True)
@@ -130,11 +133,12 @@ def table(
     for c in cases(s, step):
         for d in DIRECTIONS:
             J, how = largest(s, c.time, direction(s, d, c.stance), top, tol)
-            rows.append({"phase": c.phase, "direction": d, "time_s": round(c.time, 4),
+            rows.append({"phase": c.phase, "direction": d, "adapt": bool(s.walk_adapt),
+                         "time_s": round(c.time, 4),
                          "stance": c.stance, "impulse_n_s": J, "bound": how,
                          "dv_sqrt_gl": J / mass / math.sqrt(G * L)})  # fmt: skip
             if say is not None:
-                say(f"{c.phase:6} {d:8} {how}{J:.3f} N s")
+                say(f"adapt {'on ' if s.walk_adapt else 'off'} {c.phase:6} {d:8} {how}{J:.3f} N s")
     return rows
 
 
@@ -146,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--step", type=int, default=2, help="the single support pushed")
     p.add_argument("--top", type=float, default=0.4, help="[N s] the largest push tried")
     p.add_argument("--tol", type=float, default=0.01, help="[N s] the bisection's")
+    p.add_argument("--adapt", default="off", help="[walk] adapt: on, off or both (default off)")
     p.add_argument("--out", default=None, help="write the rows as JSON here")
     a = p.parse_args(argv)
     bad = None
@@ -155,16 +160,21 @@ def main(argv: list[str] | None = None) -> int:
         bad = f"--tol {a.tol:g}: valid: between 0 and --top ({a.top:g}) [N s]"
     elif a.steps < 2:
         bad = f"--steps {a.steps}: valid: 2 or more footsteps"
+    elif a.adapt not in ADAPT:
+        bad = f"--adapt {a.adapt}: valid: {', '.join(ADAPT)}"
     try:
         if bad is not None:
             raise ValueError(bad)
-        s = walk_scenario(a.steps, **SERVO)
-        rows = table(s, a.step, a.top, a.tol, say=lambda m: print(m, file=sys.stderr))
+        rows = []
+        for on in ADAPT[a.adapt]:
+            s = walk_scenario(a.steps, **SERVO, walk_adapt=on)
+            rows += table(s, a.step, a.top, a.tol, say=lambda m: print(m, file=sys.stderr))
     except (ValueError, StanceError) as exc:
         print(f"stance: error: {exc}", file=sys.stderr)
         return 2
     for r in rows:
-        print(f"{r['phase']:6} {r['direction']:8} {r['bound']}{r['impulse_n_s']:.3f} N s "
+        print(f"adapt {'on ' if r['adapt'] else 'off'} {r['phase']:6} {r['direction']:8} "
+              f"{r['bound']}{r['impulse_n_s']:.3f} N s "
               f"({r['dv_sqrt_gl']:.3f} sqrt(gL))")  # fmt: skip
     if a.out:
         with open(a.out, "w") as f:

@@ -28,6 +28,7 @@ these smooth (C2) references.
 from __future__ import annotations
 
 import bisect
+from dataclasses import replace
 
 import numpy as np
 import pinocchio as pin
@@ -162,7 +163,9 @@ class WalkReferences:
         n = int(np.ceil(max(t_end, horizon) / T)) + 3
         self.times = np.arange(n) * T
         zmp = zmp_references(self, self.times)
-        gains = preview_gains(T, c0[2] - floor_z, preview)
+        gains = self._gains = preview_gains(T, c0[2] - floor_z, preview)
+        self.shifts: dict[int, list[tuple[float, np.ndarray]]] = {}  # see retarget
+        self._planned: dict[int, Footstep] = {}  # a re-targeted step as it lifted off
         self.com_x, self.zmp_x = com_from_zmp(gains, zmp[:, 0], np.array([c0[0], 0, 0]))
         self.com_y, self.zmp_y = com_from_zmp(gains, zmp[:, 1], np.array([c0[1], 0, 0]))
         self.zmp_ref = zmp
@@ -240,8 +243,52 @@ class WalkReferences:
             x, y, yaw = self._rest(foot, t)
             return np.array([x, y, self.floor_z]), yaw
         i, s = hit
-        x, y, z, yaw = self._swing(s, (t - s.t_lift) / (s.t_land - s.t_lift), self.detour[i])
+        tau = (t - s.t_lift) / (s.t_land - s.t_lift)
+        x, y, z, yaw = self._swing(self._planned.get(i, s), tau, self.detour[i])
+        for tau0, d in self.shifts.get(i, ()):  # re-targeted: blended in from tau0
+            r = ramp((tau - tau0) / (1.0 - tau0)) if tau > tau0 else 0.0
+            x, y = x + r * d[0], y + r * d[1]
         return np.array([x, y, self.floor_z + z]), yaw
+
+    # ------------------------------------------------------------------ step adjustment
+    def retarget(self, i: int, land: tuple[float, float, float], t: float) -> int:
+        """Move step ``i``'s landing to ``land`` from ``t`` [s] on (stance.walk.adapt): its
+        swing adds ``ramp((tau - tau0) / (1 - tau0)) (land - old)`` from its phase ``tau0`` at
+        ``t`` (no jump: zero offset, rate and acceleration there), and every later footstep
+        moves by the same (a start where it is a moved landing). Returns the footsteps moved.
+        The ZMP and CoM are not planned again here: :meth:`replan`."""
+        s = self.steps[i]
+        d = np.array(land[:2]) - np.array(s.land[:2])
+        tau0 = min(max((t - s.t_lift) / (s.t_land - s.t_lift), 0.0), 1.0 - 1e-6)
+        self._planned.setdefault(i, s)
+        self.shifts.setdefault(i, []).append((tau0, d))
+        self.steps[i] = replace(s, land=(float(land[0]), float(land[1]), float(land[2])))
+        last = {s.foot: i}  # the latest moved step of each foot
+        for j in range(i + 1, len(self.steps)):
+            sj = self.steps[j]
+            start = sj.start
+            if sj.foot in last:
+                start = (start[0] + d[0], start[1] + d[1], start[2])
+            land_j = (sj.land[0] + d[0], sj.land[1] + d[1], sj.land[2])
+            self.steps[j] = replace(sj, start=start, land=land_j)
+            last[sj.foot] = j
+        self._memo.clear()
+        for j in range(i + 1, len(self.steps)):
+            self.detour[j] = self._detour(self.steps[j])
+        return len(self.steps) - i
+
+    def replan(self, t: float) -> None:
+        """The ZMP reference and the LIPM's CoM planned again from the sample at ``t`` [s]
+        on, for the footsteps as they are now: the preview control from the CoM's planned
+        state there (continuous: position, velocity, acceleration)."""
+        k = int(min(max(t, 0.0) // self.T, len(self.times) - 2))
+        zmp = zmp_references(self, self.times[k:])
+        cx, zx = com_from_zmp(self._gains, zmp[:, 0], self.com_x[k])
+        cy, zy = com_from_zmp(self._gains, zmp[:, 1], self.com_y[k])
+        self.com_x, self.zmp_x = np.vstack([self.com_x[:k], cx]), np.concatenate([self.zmp_x[:k], zx])
+        self.com_y, self.zmp_y = np.vstack([self.com_y[:k], cy]), np.concatenate([self.zmp_y[:k], zy])
+        self.zmp_ref = np.vstack([self.zmp_ref[:k], zmp])
+        self._memo.clear()
 
     def _memoized(self, key: tuple, make):
         hit = self._memo.get(key)
