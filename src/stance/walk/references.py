@@ -278,10 +278,11 @@ class WalkReferences:
         return len(self.steps) - i
 
     def replan(self, t: float) -> None:
-        """The ZMP reference and the LIPM's CoM planned again from the sample at ``t`` [s]
-        on, for the footsteps as they are now: the preview control from the CoM's planned
-        state there (continuous: position, velocity, acceleration)."""
-        k = int(min(max(t, 0.0) // self.T, len(self.times) - 2))
+        """The ZMP reference and the LIPM's CoM planned again from the sample after ``t``
+        [s] on, for the footsteps as they are now: the preview control from the CoM's
+        planned state there (position, velocity, acceleration), so that the CoM up to that
+        sample, ``t`` included, is as it was."""
+        k = int(min(max(t, 0.0) // self.T + 1, len(self.times) - 2))
         zmp = zmp_references(self, self.times[k:])
         cx, zx = com_from_zmp(self._gains, zmp[:, 0], self.com_x[k])
         cy, zy = com_from_zmp(self._gains, zmp[:, 1], self.com_y[k])
