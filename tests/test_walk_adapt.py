@@ -109,6 +109,10 @@ def test_zero_error_moves_nothing(walk):
     np.testing.assert_allclose(a.error(T_MID, 1, xi, p, yaw), [0, 0], atol=1e-12)
     assert a.correct(T_MID, 1, xi, p, yaw) == 0
     assert a.refs.steps == before
+    # 5 mm each way, 0.24 s before touch-down: what the ankle's 15 mm cancel
+    assert a.ankle == adapt.ANKLE == 0.015
+    assert a.correct(T_MID, 1, xi + [0.005, -0.005], p, yaw) == 0
+    assert a.refs.steps == before
     assert a.current(1.81) is None and a.current(2.25) is None  # settling, frozen
     assert a.current(T_MID) == 1
 
@@ -135,6 +139,7 @@ def test_a_forward_error_lengthens_the_step(walk):
 
 def test_lateral_errors_widen_or_narrow_down_to_the_clearance(walk):
     _, a = walk
+    a.ankle = 0.0
     xi, p, yaw = nominal_dcm(a, T_MID, 1)
     w0 = -landing(a, 1)[1]  # the right foot lands to the right of the left
     a.correct(T_MID, 1, xi + [0.0, -0.01], p, yaw)  # towards the swing foot's side
@@ -149,7 +154,9 @@ def test_a_large_error_hits_the_reach_and_speed_bounds(walk):
     a.correct(T_MID, 1, xi + [0.5, 0.0], p, yaw)
     st = a.refs.steps[1]
     swing = a.refs.sole("right", T_MID)[0][:2]
-    assert np.linalg.norm(np.array(st.land[:2]) - swing) <= a.limits.max_speed * (2.28 - T_MID) + 1e-9
+    assert (
+        np.linalg.norm(np.array(st.land[:2]) - swing) <= a.limits.max_speed * (2.28 - T_MID) + 1e-9
+    )
     assert landing(a, 1)[0] <= a.limits.max_stride + 1e-12
 
 
@@ -218,3 +225,27 @@ def test_adaptive_walk_refuses_the_compiled_step():
     s = walk_scenario(2, **SERVO).with_overrides(walk_adapt=True)
     with pytest.raises(UnsupportedError, match="walk.adapt = true"):
         simulate(s, step="compiled")
+
+
+def test_mid_inward_push_survived_open_loop_falls_adapted():
+    """Why ``[walk] adapt`` ships false (docs/walking.md's push table): inward in mid single
+    support the open-loop walk survives 0.263 N s, the adapted one 0.144 (this CPU); at
+    0.2 N s, well between them, the open-loop walk completes and the adapted one falls (the
+    torso past 30 deg or a part other than a sole on the floor: a physical outcome, not a
+    bit pattern) after moving its landings by centimetres. A better adapter fails this test:
+    then the table and the default are to be measured again."""
+    from stance.sim import simulate
+    from stance.walk import pushes
+
+    base = walk_scenario(4, **SERVO)
+    c = pushes.cases(base)[1]
+    assert c.phase == "mid"
+    push = tuple(float(x) for x in 0.2 * pushes.direction(base, "inward", c.stance))
+    runs = {}
+    for on in (False, True):
+        s = base.with_overrides(walk_adapt=on, push_time=c.time, push_impulse=push)
+        runs[on] = simulate(s).summary
+    assert not runs[False]["fell"] and runs[False]["steps_completed"] == 4
+    assert runs[True]["fell"]
+    assert runs[True]["adapt"]["moves"] > 0
+    assert runs[True]["adapt"]["landing_change_max_m"] > 0.01

@@ -71,7 +71,8 @@ def test_the_largest_push_is_a_threshold_fresh_runs_confirm(walk):
 @pytest.mark.parametrize(
     "argv, what",
     [(["--top", "-1"], "--top -1: valid"), (["--tol", "1"], "--tol 1: valid"),
-     (["--steps", "1"], "--steps 1: valid"), (["--step", "9"], "step 9: the walk has")],
+     (["--steps", "1"], "--steps 1: valid"), (["--step", "9"], "step 9: the walk has"),
+     (["--adapt", "maybe"], "--adapt maybe: valid: off, on, both")],
 )  # fmt: skip
 def test_bad_arguments_say_so_in_one_line(argv, what, capsys, tmp_path):
     out = tmp_path / "t.json"

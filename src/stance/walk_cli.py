@@ -91,6 +91,7 @@ def scenario_of(args: argparse.Namespace) -> Scenario:
         "goal_rate": args.goal_rate,
         "robot": args.robot,
         "control_dt": args.control_dt,
+        "walk_adapt": None if args.adapt is None else args.adapt == "on",
     }
     push = {"push_impulse": args.push, "push_time": args.push_time}
     push["push_duration"] = args.push_duration
@@ -311,6 +312,12 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="push the torso (at the base's centre of mass) with this impulse [N s], world axes",
     )
     p.add_argument("--push-time", type=finite_float, default=None, metavar="T", help="when [s]")
+    p.add_argument(
+        "--adapt",
+        choices=("on", "off"),
+        default=None,
+        help="DCM step adjustment from the measured state ([walk] adapt; the Python loop)",
+    )
     p.add_argument(
         "--push-duration", type=finite_float, default=None, metavar="D", help="over [s] (0.05)"
     )

@@ -115,7 +115,8 @@ def choose_law(setup: Setup, law: Law, engine: Engine, step: str, fused: bool = 
     joints ahead (:func:`stance.run.setup.make_reference`). The summary's ``law_step``
     says which."""
     s = setup.scenario
-    if step == "python" or (fused and isinstance(engine, FusedEngine)) or s.walk_adapt:
+    adaptive = s.walk_adapt and setup.plan.kind == "walk"
+    if step == "python" or (fused and isinstance(engine, FusedEngine)) or adaptive:
         return law  # an adaptive walk's references change as it goes: the Python law's
     from stance.fast.law import CompiledLaw, unavailable_reason
 

@@ -22,7 +22,11 @@ robot that slipped or drifted as a whole is not "pushed"), (1) gives the landing
 What the ankle can still do is not stepped for: the ZMP may move ``ankle`` [m] from the
 sole's centre for the rest of the step, which cancels ``(exp(omega (T - t)) - 1) ankle``
 of the predicted offset, so each axis of the correction is soft-thresholded by it
-(:func:`correction`).
+(:func:`correction`). On servos the ZMP is not commanded (the plan's twin does not see
+the push): ``ankle`` = 15 mm, half the sole's half-width, is the least of those tried (5,
+10, 15 mm) that leaves the unpushed shipped walk as it is (at 10 mm the adapter moved its
+landings by up to 41 mm on the measured wobble, up to 11 mm of DCM error, and the walk
+stumbled; at 15 mm it moves none and the walk is the open-loop one).
 
 Limits (:class:`Limits`, the walk planner's own): in the stance sole's heading frame the
 landing stays within ``max_stride`` forward and backward (``stance.walk.plan.limits``: what
@@ -39,9 +43,12 @@ tau0)) (u - u_old)`` to the swing from the phase ``tau0`` of the change (zero of
 and acceleration at ``tau0``, the whole change at touch-down; :meth:`WalkReferences.
 retarget`). The footsteps after it move with it, and the ZMP reference and the LIPM's CoM
 are planned again from the present (:meth:`WalkReferences.replan`) so that the plan's CoM
-goes over the new footholds. The adapter stops changing a step in its last ``freeze`` of
-the single support. Step timing is not adapted (Khadiv's ``T``): the schedule stays the
-plan's.
+goes over the new footholds. The adapter changes a step only between the first
+``SETTLE`` and the last ``FREEZE`` of its single support: right after a touch-down the
+measured DCM is not the LIPM's (on the shipped walk pushed forward it went from -21.7 to
++16.3 mm of error within 0.1 s, where (1) has it grow monotonically), and a late change
+would need the swing foot faster than the servos. Step timing is not adapted (Khadiv's
+``T``): the schedule stays the plan's.
 """
 
 from __future__ import annotations
@@ -61,7 +68,7 @@ SETTLE = 0.25  # the first fraction of a single support in which its landing is 
 HORIZON = math.inf  # [s] the longest the LIPM's prediction is trusted for
 REPLAN = True  # the CoM planned again over moved footholds
 MIN_MOVE = 1e-3  # [m] a landing moves only by at least this much
-ANKLE = 0.005  # [m] how far the ZMP is taken to move off the sole's centre (servos: passive)
+ANKLE = 0.015  # [m] how far the ZMP is taken to move off the sole's centre (docstring)
 
 
 def dcm(c: np.ndarray, cd: np.ndarray, omega: float) -> np.ndarray:
@@ -150,6 +157,8 @@ class StepAdapter:
         self.nominal = copy.copy(refs)  # the open-loop plan, kept as it was made
         self.nominal.steps = list(refs.steps)
         self.nominal._memo, self.nominal._turns = {}, {}
+        self.nominal.shifts, self.nominal._planned = {}, {}
+        self.nominal.detour = dict(refs.detour)
         self.moves = 0  # landings moved so far
         self.log: list[dict] = []  # one entry per move: t, step, from, to
 
@@ -214,10 +223,16 @@ class StepAdapter:
         remaining = st.t_land - t
         stance = np.array(refs._rest(st.stance, t))  # where the references stand it now
         nom_stance = np.array(self.nominal._rest(st.stance, t))
-        side = 1.0 if (rotation(-nom_stance[2]) @ (np.array(nom.land[:2]) - nom_stance[:2]))[1] > 0 else -1.0
+        side = (
+            1.0
+            if (rotation(-nom_stance[2]) @ (np.array(nom.land[:2]) - nom_stance[:2]))[1] > 0
+            else -1.0
+        )
         rel = rotation(-nom_stance[2]) @ (np.array(nom.land[:2]) - nom_stance[:2])
         err = self.error(t, i, xi, p, yaw)
-        rel = within_reach(rel + correction(err, self.omega, min(remaining, HORIZON), self.ankle), side, lim)
+        rel = within_reach(
+            rel + correction(err, self.omega, min(remaining, HORIZON), self.ankle), side, lim
+        )
         wanted = stance[:2] + rotation(stance[2]) @ rel
         t_from = min(t + self.lead, st.t_land)
         swing = refs.sole(st.foot, t_from)[0][:2]

@@ -32,7 +32,7 @@ import numpy as np
 from stance.hardware.schedule import speed_units
 from stance.hardware.servo_map import ServoMap
 from stance.run.goal_stream import BusTiming, goal_play, goals_info
-from stance.run.reference import PlannedReference, Tick
+from stance.run.reference import JointReference, Tick
 from stance.walk.adapt import StepAdapter
 
 UNSUPPORTED = (
@@ -53,12 +53,12 @@ class OnlineReference:
     interface of :class:`~stance.run.reference.ReplayedReference` (``joints``, ``goals``,
     ``sigma``, ``advance``)."""
 
-    def __init__(self, ref: PlannedReference, schedule, n_steps: int, every: int, dt: float,
+    def __init__(self, ref: JointReference, schedule, n_steps: int, every: int, dt: float,
                  smooth: float = 0.0, speed: np.ndarray | None = None):  # fmt: skip
         self.ref, self.schedule, self.dt = ref, schedule, dt
         self.m = -(-n_steps // every)  # the last tick index the loop reaches
         self.control_dt = every * dt
-        self.servo = ref.servo is not None
+        self.servo = getattr(ref, "servo", None) is not None  # a QP plan's feedforward
         width = int(round(smooth / self.control_dt)) if self.servo else 1
         self.width = max(width, 1)
         self.back, self.lead = self.width // 2, self.width - 1 - self.width // 2
@@ -179,7 +179,7 @@ def online(setup, ref, n_steps: int, every: int):
     giving what the summary says of the goals (or None)) of an adaptive walk."""
     s = setup.scenario
     desc = setup.robot.description
-    if not isinstance(ref, PlannedReference):  # torque actuation: the law on the robot
+    if s.actuation != "servo":  # torque actuation: the law runs on the robot's state
         return None, ref, StepAdapter.from_setup(setup), None
     timing, smooth, limit = goal_play(setup)
     played = s.goal_rate != 0 and bool(getattr(desc, "servos", None))
