@@ -286,8 +286,14 @@ class WalkReferences:
         zmp = zmp_references(self, self.times[k:])
         cx, zx = com_from_zmp(self._gains, zmp[:, 0], self.com_x[k])
         cy, zy = com_from_zmp(self._gains, zmp[:, 1], self.com_y[k])
-        self.com_x, self.zmp_x = np.vstack([self.com_x[:k], cx]), np.concatenate([self.zmp_x[:k], zx])
-        self.com_y, self.zmp_y = np.vstack([self.com_y[:k], cy]), np.concatenate([self.zmp_y[:k], zy])
+        self.com_x, self.zmp_x = (
+            np.vstack([self.com_x[:k], cx]),
+            np.concatenate([self.zmp_x[:k], zx]),
+        )
+        self.com_y, self.zmp_y = (
+            np.vstack([self.com_y[:k], cy]),
+            np.concatenate([self.zmp_y[:k], zy]),
+        )
         self.zmp_ref = np.vstack([self.zmp_ref[:k], zmp])
         self._memo.clear()
 
