@@ -140,20 +140,32 @@ class Player:
     # ------------------------------------------------------------------ before anything moves
     def prepare(self, traj: JointTrajectory) -> tuple[Schedule, Schedule]:
         """Health, rate, the rows and their checks: (ramp, motion). Writes nothing."""
+        rate = self.check_bus(traj.rate)
+        slower = bb.simulated_rate_warning(traj.source, traj.simulated_rate_hz, rate)
+        self.report.warnings += [slower] if slower else []
+        return self.plan_rows(traj, rate)
+
+    def check_bus(self, file_rate: float) -> float:
+        """The health check (an unfit servo stops everything), then the rate and the watch
+        plan (reads only); returns the rate [Hz]."""
         smap, opt = self.smap, self.opt
         self.health = health_check(self.bus, smap, self.safety)
         self.report.health = self.health.summary()
         self.health.raise_if_unfit(self.bus.path)
         choice = bb.choose_rate(
-            self.bus, smap, self.health.return_delay, opt.rate, traj.rate, opt.measure
+            self.bus, smap, self.health.return_delay, opt.rate, file_rate, opt.measure
         )
-        rate = choice.rate
-        self.report.rate, self.report.rate_source = rate, choice.source
+        self.report.rate, self.report.rate_source = choice.rate, choice.source
         self.report.watch = choice.plan.describe()
         self.report.warnings += choice.warnings
-        slower = bb.simulated_rate_warning(traj.source, traj.simulated_rate_hz, rate)
-        self.report.warnings += [slower] if slower else []
         self.watcher = Watcher(self.bus, smap, self.safety, choice.plan)
+        return choice.rate
+
+    def plan_rows(self, traj: JointTrajectory, rate: float) -> tuple[Schedule, Schedule]:
+        """The rows of ``traj`` at ``rate`` and the ramp to them, checked against the limits,
+        the servos' own angle limits and the start distance: (ramp, motion)."""
+        smap, opt = self.smap, self.opt
+        assert self.health is not None
         bb.check_play_rows(traj.duration, opt.speed_scale, rate, "--rate")
         sched = plan(traj, smap, rate, opt.speed_scale, asked=opt.rate is not None)
         check_schedule(sched, smap, f"{traj.source}: resampled at {rate:g} Hz,")
@@ -186,8 +198,11 @@ class Player:
     def _goals(self, ticks: np.ndarray, skip: frozenset[int] = frozenset()) -> dict[int, int]:
         return {i: int(t) for i, t in zip(self.smap.ids, ticks, strict=True) if i not in skip}
 
-    def send(self, sched: Schedule, k: int, phase: str, late: float, now: float) -> None:
-        """One cycle: SYNC_WRITE of row k's goals and speeds, then the watch reads."""
+    def send(
+        self, sched: Schedule, k: int, phase: str, late: float, now: float
+    ) -> dict[int, Sample]:
+        """One cycle: SYNC_WRITE of row k's goals and speeds, then the watch reads (returned:
+        what each servo read answered)."""
         assert self.watcher is not None and self.log is not None
         skip = frozenset(self.faulted)
         goals, speeds = self._goals(sched.ticks[k], skip), self._goals(sched.speed[k], skip)
@@ -202,6 +217,7 @@ class Player:
         finally:
             self.log.read_back(samples)
             self.cycle += 1
+        return samples
 
     def stream(self, sched: Schedule, phase: str, t0: float) -> None:
         """Send row k at ``t0 + k / rate``."""
@@ -262,8 +278,16 @@ class Player:
         ramp, sched = self.prepare(traj)
         if self.opt.dry_run:
             return self.report
+        t0 = self.begin(ramp, sched.q[0], traj.servo_bus)
+        self.stream(sched, "play", t0)
+        return self.hold(sched.q[-1])
+
+    def begin(self, ramp: Schedule, first: np.ndarray, servo_bus: dict[str, int] | None) -> float:
+        """Before the motion: the present pose as goals, the servo settings, torque on, the
+        ramp to ``first`` [rad] (servo map order) and the settle, watched; returns the first
+        row's deadline (one period from now), tracking reset."""
         assert self.log is not None and self.watcher is not None and self.health is not None
-        smap, rate = self.smap, sched.rate
+        smap, rate = self.smap, ramp.rate
         self.log.t0 = time.monotonic()
         self.flag.check()
         q_now = smap.to_rad(self.health.present(smap))
@@ -272,13 +296,13 @@ class Player:
         self.watcher.note_goals(None, self._goals(ramp.speed[0]))
         self.moved = True
         self.log.row(time.monotonic(), "start", 0, 0.0, start)
-        if traj.servo_bus:  # the compliance the goals assume, before torque on
-            servo_settings.apply(self.bus, smap, traj.servo_bus)
+        if servo_bus:  # the compliance the goals assume, before torque on
+            servo_settings.apply(self.bus, smap, servo_bus)
         self.bus.set_torque(smap.ids, True)
         clipped = np.clip(q_now, smap.lower, smap.upper)  # a pose outside starts that far off
         self.watcher.reset_tracking(True, np.abs(q_now - clipped))  # watched from the ramp on
         self.stream(ramp, "ramp", time.monotonic())
-        err, j = self.wait_near(sched.q[0], self.opt.settle_timeout, "settle")
+        err, j = self.wait_near(first, self.opt.settle_timeout, "settle")
         if err > self.opt.settle_tolerance:
             sid = smap.channels[j].id
             raise ServoFault(
@@ -291,8 +315,13 @@ class Player:
         t0 = time.monotonic() + 1.0 / rate
         self.log.t0 = self.report.t0 = t0
         self.watcher.reset_tracking(True)
-        self.stream(sched, "play", t0)
-        err, j = self.wait_near(sched.q[-1], self.opt.hold_timeout, "hold")  # still tracked
+        return t0
+
+    def hold(self, last: np.ndarray) -> PlayReport:
+        """After the motion: the servos hold ``last`` [rad], watched (tracking included), up
+        to the hold timeout; a joint then farther than the goal tolerance is a fault."""
+        err, j = self.wait_near(last, self.opt.hold_timeout, "hold")  # still tracked
+        smap = self.smap
         self.report.final_error = err
         if err > self.opt.goal_tolerance:
             sid = smap.channels[j].id
@@ -414,7 +443,14 @@ def play(
     for a dry run) is closed, with its summary, whatever happens. Raises
     HealthError/ServoFault/HardwareError/Interrupted after the stop policy ran.
     """
-    player = Player(bus, smap, safety, options, log)
+    return guarded(Player(bus, smap, safety, options, log), traj)
+
+
+def guarded(player: Player, traj: JointTrajectory) -> PlayReport:
+    """``player.run(traj)`` with the stop policy on any fault or signal, the report finished
+    and the log closed with its summary whatever happens (:func:`play`; the live walk's
+    player too)."""
+    bus, smap, options, log = player.bus, player.smap, player.opt, player.log
     try:
         with deferred_signals(player.flag):
             try:
@@ -435,7 +471,8 @@ def play(
                 kind = (
                     exc.kind
                     if isinstance(exc, ServoFault)
-                    else "health"
+                    else getattr(exc, "kind", None)  # a live walk's support or controller
+                    or "health"
                     if isinstance(exc, HealthError)
                     else "port"
                     if isinstance(exc, PortGone)
