@@ -48,6 +48,7 @@ from stance.errors import Terminated
 from stance.hardware.emulator import AxBusModel, Fault, GoalRecord
 from stance.hardware.servo_map import ServoMap
 from stance.hardware.session import servo_description
+from stance.hardware.twin_options import add_twin_arguments
 
 
 def _nonblocking(fd: int) -> None:
@@ -233,7 +234,9 @@ def handle_request(server: PtyServer, req: dict[str, Any]) -> dict[str, Any]:
     if op == "stop":
         server.stop_requested = True
         return {"ok": True}
-    return {"ok": False, "error": f"unknown op {op!r}"}
+    own = getattr(model, "control", None)  # the physics twin's (push)
+    reply = own(req, now) if own is not None else None
+    return reply or {"ok": False, "error": f"unknown op {op!r}"}
 
 
 # ----------------------------------------------------------------------------- client side
@@ -420,22 +423,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--control", action="store_true", help="JSON-lines control on stdin/stdout (for tests)"
     )
-    g = parser.add_argument_group("physics twin (stance.hardware.physics_twin)")
-    # fmt: off
-    g.add_argument("--physics", action="store_true", help="the servos drive the robot "
-                   "simulated in MuJoCo; byte timing on; a run folder is written at the end")
-    g.add_argument("--scenario", default="walk", help="scenario (TOML or shipped name): "
-                   "floor, MuJoCo settings, start posture (default: walk)")
-    g.add_argument("--start-pose", default=None, metavar="FILE.csv|RUN_DIR",
-                   help="start in a trajectory's first row, or a planned run's start")
-    g.add_argument("--out", default="runs/twin", help="the run folder written at the end")
-    g.add_argument("--overwrite", action="store_true", help="--out may replace another's run")
-    g.add_argument("--linger", type=float, default=1.0, metavar="S", help="end S s after "
-                   "the host that wrote to the servos closes the port (default 1)")
-    g.add_argument("--stay", action="store_true", help="do not end when the host leaves")
-    g.add_argument("--align", metavar="PLAY.json", help="t = 0 at the first row of this play log")
-    g.add_argument("--plan", metavar="RUN_DIR", help="the walk planned (stance walk): its metrics")
-    # fmt: on
+    add_twin_arguments(parser.add_argument_group("physics twin (stance.hardware.physics_twin)"))
 
 
 def run(args: argparse.Namespace) -> int:
@@ -444,8 +432,8 @@ def run(args: argparse.Namespace) -> int:
         from stance.hardware.twin_log import run_twin
 
         return run_twin(args, sys.modules[__name__])
-    if args.start_pose or args.stay or args.align or args.plan:
-        raise ValueError("--start-pose, --stay, --align, --plan: only with --physics")
+    if args.start_pose or args.stay or args.align or args.plan or args.push:
+        raise ValueError("--start-pose, --stay, --align, --plan, --push: only with --physics")
     desc = servo_description(args.robot)
     smap = ServoMap.from_description(desc)
     assert desc.servo_bus is not None

@@ -157,6 +157,8 @@ class Twin:
         self.behind = False  # the last catch-up ran out of its budget
         self.lag_end = 0.0  # [s] the lag when the run ended (then caught up)
         self.failure: str | None = None  # the simulation diverged (it then stands still)
+        self.pushes: list[tuple[float, float, np.ndarray]] = []  # (start, end) [s], force [N]
+        self.after_goal: list[tuple[float, float, np.ndarray]] = []  # --push: T, duration, F
         self._record()
         self.t0 = max(now, time.monotonic())  # built and settled: the bus time of step 0
 
@@ -209,6 +211,14 @@ class Twin:
     def note_goal(self, now: float) -> None:
         if self.first_write is None:
             self.first_write = now - self.t0
+            for t, duration, force in self.after_goal:  # --push: T after the first goal
+                self.push(self.first_write + t, duration, force)
+
+    def push(self, start: float, duration: float, force) -> None:
+        """A force [N] (world axes) on the torso at its centre of mass from the simulation
+        time ``start`` [s] for ``duration`` [s] (MuJoCo's ``xfrc_applied``, as our MuJoCo
+        engine pushes)."""
+        self.pushes.append((start, start + duration, np.asarray(force, dtype=float)))
 
     # ------------------------------------------------------------------ stepping
     def step(self) -> None:
@@ -230,6 +240,9 @@ class Twin:
                 drive[idx] = np.where(e > 0, servo.drive_torque(e, ccw), servo.drive_torque(e, cw))
         drive *= self.on
         d.qfrc_applied[self.dadr] = self.sign * self.backlash(drive, self.dt)
+        if self.pushes:
+            on = [f for a, b, f in self.pushes if a <= self.t < b]
+            self.engine.push(np.sum(on, axis=0) if on else np.zeros(3))
         for _ in range(self.substeps):
             mujoco.mj_step(m, d)
         self.k += 1
@@ -340,6 +353,7 @@ class Twin:
             "first_goal_t": self.first_write,
             "failure": self.failure,
             "monotonic_t0": self.t0,
+            "pushes": [{"t": a, "duration": b - a, "force": f.tolist()} for a, b, f in self.pushes],
         }
 
     def close(self) -> None:
@@ -364,10 +378,12 @@ class PhysicsBusModel(AxBusModel):
     def reset(self, now: float = 0.0) -> None:
         """Power-cycle: the servos and a new simulation from the start posture."""
         super().reset(now)
+        pushes = self.twin.after_goal if self.twin is not None else []  # --push: each run's
         if self.twin is not None:
             self.twin.close()
         volts = self.motion.voltage / 10.0
         self.twin = Twin(self.setup, self.smap, now, self.log_every, volts)
+        self.twin.after_goal = pushes
         self.ordered = [self.servo(c.id) for c in self.smap.channels]
         self.twin.command(self.ordered, self.twin.t0)
         self.drives = self._driving()
@@ -408,6 +424,18 @@ class PhysicsBusModel(AxBusModel):
 
     def _writes(self) -> int:
         return sum(self.stats.packets.get(name, 0) for name in WRITES)
+
+    def control(self, req: dict[str, Any], now: float) -> dict[str, Any] | None:
+        """The twin's own control requests (None: not one): ``push`` (``force`` [N] x, y, z
+        on the torso, ``duration`` [s], from now)."""
+        if req.get("op") != "push" or self.twin is None:
+            return None
+        force = [float(x) for x in req["force"]]
+        duration = float(req["duration"])
+        if len(force) != 3 or not all(map(math.isfinite, [*force, duration])) or duration <= 0:
+            return {"ok": False, "error": "push: force = [fx, fy, fz] [N], duration > 0 [s]"}
+        self.twin.push(max(self.twin.t, now - self.twin.t0), duration, force)
+        return {"ok": True, "t": now - self.twin.t0}
 
     def refresh(self) -> None:
         """After a control request changed a table (set, fault): read the commands again."""

@@ -39,6 +39,7 @@ import pinocchio as pin
 from stance.errors import OptionError, Terminated, clear_signals
 from stance.hardware.physics_twin import IDLE_WAKE, PhysicsBusModel, Twin, twin_setup
 from stance.hardware.servo_map import ServoMap
+from stance.hardware.twin_options import check_pushes
 from stance.legs import leg_extension_placed
 from stance.outputs import atomic_folder, check_output_folder
 from stance.report.run_folder import LOG, SUMMARY, load_log, load_summary
@@ -307,6 +308,7 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
     assert desc.servo_bus is not None
     volts = args.supply_voltage if args.supply_voltage else desc.servo_bus.supply_voltage
     faults = [server_module.parse_fault(s) for s in args.fault]
+    pushes = check_pushes(args)
     check_output_folder(args.out, KIND, overwrite=args.overwrite)
     plan = load_plan(args.plan) if args.plan is not None else None
     s = load_scenario(args.scenario)
@@ -327,6 +329,8 @@ def run_twin(args: argparse.Namespace, server_module: Any) -> int:
         except KeyError:
             raise OptionError(f"--fault: no servo with ID {f.servo_id} on this robot") from None
     model.refresh()
+    assert model.twin is not None
+    model.twin.after_goal = [(t, d, np.array(f)) for t, d, f in pushes]
     server = server_module.PtyServer(model, spin=args.spin_ms / 1000.0)
     server.idle = IDLE_WAKE
     control = None
