@@ -120,6 +120,34 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="replace an existing file that stance did not write (never an input)",
     )
 
+    walk = command("walk", "run the walk's QP controller live on the bus: each cycle read "
+                   "the joints, estimate the base, solve, write the goals",
+                   "live_walk", "walk_command")  # fmt: skip
+    walk.epilog = (
+        EXIT_CODES + "; for walk, 1 also: the support check (a swing sole estimated below the "
+        "floor), the QP failing 3 cycles in a row, a bus too slow for 20 Hz; the robot is "
+        "then left torque-off after 1 s of watched hold (catch it)"
+    )
+    walk.add_argument("scenario", nargs="?", default=None,
+                      help="walk scenario (TOML or shipped name; default: walk)")  # fmt: skip
+    add_bus(walk)
+    walk.add_argument("--steps", type=int, default=None, help="footsteps (default: the "
+                      "scenario's), the closing one included: 2 or more")  # fmt: skip
+    walk.add_argument("--rate", type=float, default=None, help="[Hz] default: the highest "
+                      "rate at which the bus reads every servo every cycle")  # fmt: skip
+    _motion(walk, "--ramp-speed", f"[rad/s] peak speed of the ramp to the walk's start "
+            f"(default 0.3, at most {RAMP_SPEED_CAP:g} without --force)")  # fmt: skip
+    walk.add_argument("--python-law", action="store_true",
+                      help="the Python QP law even where the compiled one is built")  # fmt: skip
+    walk.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="health, rate, the controller's start goals checked; send nothing",
+    )
+    walk.add_argument("--log", default="walk_log.csv", help="log CSV (a .json summary beside it)")
+    walk.add_argument("--overwrite", action="store_true",
+                      help="replace an existing file that stance did not write")  # fmt: skip
+
     goto = command("goto", "move to a named pose (stance robot teach) at a limited speed",
                    "play_cli", "goto_command")  # fmt: skip
     goto.add_argument("name", help="pose name")
