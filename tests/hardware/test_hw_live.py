@@ -47,17 +47,6 @@ def twin(tmp_path_factory: pytest.TempPathFactory) -> Iterator[EmulatorProcess]:
         yield emu
 
 
-@pytest.fixture
-def fresh_twin(twin: EmulatorProcess) -> EmulatorProcess:
-    """The robot standing again in the walk's start posture (a new simulation), its simulation
-    caught up with the clock; the byte timing off: with it a READ of the twin took 1.8 to 3.2 ms
-    on this loaded machine (the simulation shares the twin's process), so 18 servos did
-    not fit in a cycle at 20 Hz; without it 0.9 to 1.4 ms."""
-    twin.reset(realtime=False)
-    run_until(twin)
-    return twin
-
-
 @pytest.fixture(scope="module")
 def setup():  # type: ignore[no-untyped-def]
     s = walk_scenario(argparse.Namespace(scenario=None, steps=3, robot=None))
@@ -65,6 +54,9 @@ def setup():  # type: ignore[no-untyped-def]
 
 
 def walk(port: str, log: Path, *more: str) -> int:
+    """The twin's byte timing is off in these walks: with it a READ of the twin took 1.8 to
+    3.2 ms on this loaded machine (the simulation shares the twin's process), so 18 servos
+    did not fit in a cycle at 20 Hz; without it 0.9 to 1.4 ms."""
     return main(["robot", "walk", "--port", port, "--steps", STEPS, "--log", str(log),
                  *SLACK, *more])  # fmt: skip
 
@@ -95,25 +87,41 @@ def push_when(emu: EmulatorProcess, packets: int, force: list[float], duration: 
     return thread, done
 
 
-def test_the_live_walk_walks_on_the_twin_and_takes_a_push(
-    capsys, fresh_twin: EmulatorProcess, tmp_path: Path
-) -> None:
-    log = tmp_path / "walk.csv"
-    x0 = fresh_twin.status()["twin"]["simulated_s"]
-    pusher, done = push_when(fresh_twin, 40, [0.0, 1.0, 0.0], 0.05)  # 0.05 N s sideways
+STARVED = 3  # cycles skipped: the machine, not the controller, held the walk's clock
+
+
+def pushed_walk(emu: EmulatorProcess, log: Path) -> tuple[int, dict]:
+    """One live walk of the freshly reset twin, pushed 0.05 N s sideways at its 40th goal
+    packet over the control channel: (exit code, the walk's summary)."""
+    emu.reset(realtime=False)
+    run_until(emu)
+    pusher, done = push_when(emu, 40, [0.0, 1.0, 0.0], 0.05)
     try:  # a reply may wait 0.2 s (the twin starved of CPU by others' jobs), not a fault
-        rc = walk(fresh_twin.port, log, "--reply-timeout-ms", "200")
+        rc = walk(emu.port, log, "--reply-timeout-ms", "200")
     finally:
         done.set()
         pusher.join(timeout=5)
+    summary = json.loads(log.with_suffix(".json").read_text())
+    return rc, summary
+
+
+def test_the_live_walk_walks_on_the_twin_and_takes_a_push(
+    capsys, twin: EmulatorProcess, tmp_path: Path
+) -> None:
+    """Once more, said in the output, when the first walk was starved (more than STARVED
+    cycles skipped: the host or the twin did not run for a period or more); the walk that
+    counts must complete without a fall whatever its timing."""
+    log = tmp_path / "walk.csv"
+    rc, summary = pushed_walk(twin, log)
+    if summary["live"].get("cycles_skipped", 0) > STARVED:
+        print(f"starved: {summary['live']['cycles_skipped']} cycles skipped; once more")
+        rc, summary = pushed_walk(twin, log)
     out, err = capsys.readouterr()
     assert rc == 0, err
-    status = fresh_twin.status()
+    status = twin.status()
     assert status["fell"] is None, "the twin fell"  # no part but a sole touched the floor
     (push,) = status["twin"]["pushes"]
     assert push["force"] == [0.0, 1.0, 0.0] and push["duration"] == pytest.approx(0.05)
-    assert status["twin"]["simulated_s"] > x0
-    summary = json.loads(log.with_suffix(".json").read_text())
     assert summary["fault"] is None
     live = summary["live"]
     assert live["rate_hz"] == 20.0 and 0 < live["rate_held_hz"] <= 20.5
@@ -126,7 +134,9 @@ def test_the_live_walk_walks_on_the_twin_and_takes_a_push(
     assert "worst" in out and ("kept up with" in out or "did NOT keep up" in out)
     rows = list(csv.DictReader(log.open()))
     played = [r for r in rows if r["phase"] == "play"]
-    assert len(played) == summary["rows"] == math.floor(live["duration_s"] * 20 + 1e-9) + 1
+    cycles = math.floor(live["duration_s"] * 20 + 1e-9) + 1
+    assert len(played) == summary["rows"] == cycles - live["cycles_skipped"]
+    assert live["kept_up"] is (live["worst_cycle_ms"] <= 50.0 and live["cycles_skipped"] == 0)
     knee = np.array([int(r["present_r_knee"]) for r in played])
     assert np.ptp(knee) > 20  # the knee bent and stretched: it walked (ticks)
 

@@ -66,6 +66,7 @@ class LivePlayer(Player):
         self.col = np.array(smap.columns)  # robot joint of each servo
         self.ctrl: LiveController | None = None
         self.cycle_s: list[float] = []  # [s] each cycle's whole time (bus and controller)
+        self.skipped = 0  # cycles skipped to keep the walk on the clock
 
     def run(self, traj: JointTrajectory) -> PlayReport:
         """``traj`` is not played: the walk's own first goals are the start (the controller
@@ -167,25 +168,35 @@ class LivePlayer(Player):
         return qj, vj, tau
 
     def live(self, t0: float, first: np.ndarray) -> None:
-        """The cycles of the walk (see the module docstring)."""
+        """The cycles of the walk (see the module docstring). The walk's time is the clock's:
+        a cycle that starts a period or more after its deadline skips to the cycle the clock
+        is in (a feedback controller's reference must not fall behind the robot; play sends
+        late rows late instead); a gap of more than ``max_late`` past the period between two
+        cycles is a fault, named as play names a late row."""
         ctrl = self.ctrl
         assert ctrl is not None and self.watcher is not None
         rate = self.report.rate
         n = int(math.floor(ctrl.duration * rate + 1e-9)) + 1
         previous = goal = first
         self.cycles = []
-        for k in range(n):
+        k = 0
+        while k < n:
             deadline = t0 + k / rate
             wait_until(deadline)
             self.flag.check()
             start = time.monotonic()
+            now_k = min(n - 1, int((start - t0) * rate + 1e-9))
+            if now_k > k:  # a period or more late: to the cycle of the clock
+                self.skipped += now_k - k
+                k, deadline = now_k, t0 + now_k / rate
             late = start - deadline
-            if late > self.opt.max_late:
+            gap = start - self.sent[-1] - 1.0 / rate if self.sent else late
+            if gap > self.opt.max_late:
                 now = [*self.cycles, CycleTime(deadline, start, start)]
                 cause = late_cause(now, 1.0 / rate, self.bus.reply_wait, self.smap,
                                    self.flag.continued)  # fmt: skip
                 raise HardwareError(
-                    f"timing: walk cycle {k} is {late * 1e3:.0f} ms late (> max "
+                    f"timing: walk cycle {k} came {gap * 1e3:.0f} ms after its period (> max "
                     f"{self.opt.max_late * 1e3:.0f} ms); stopped: {cause}"
                 )
             if late <= 0.5 / rate:
@@ -207,6 +218,7 @@ class LivePlayer(Player):
                 nxt = ctrl.step(ctrl.time(k), qj, vj, tau)[self.col]
                 goal = self.guard(nxt, goal)
             self.cycle_s.append(time.monotonic() - start)
+            k += 1
 
     def finish(self) -> PlayReport:
         r = super().finish()
@@ -216,7 +228,8 @@ class LivePlayer(Player):
         comp = [c.compute for c in ctrl.records]
         period = 1.0 / r.rate if r.rate else math.nan
         worst = max(self.cycle_s, default=0.0)
-        kept = bool(self.cycle_s) and worst <= period and r.late_ms.get("max", 0.0) < period * 1e3
+        skipped = self.skipped
+        kept = bool(self.cycle_s) and worst <= period and not skipped
         r.live |= {
             "rate_hz": r.rate,
             "rate_held_hz": r.achieved_rate,
@@ -225,6 +238,7 @@ class LivePlayer(Player):
             "worst_cycle_ms": worst * 1e3,
             "controller_ms": _ms(comp),
             "kept_up": kept,
+            "cycles_skipped": skipped,
             "qp_fallbacks": int(sum(c.status != 0 for c in ctrl.records)),
             "goals_clipped": self.guard.clipped if hasattr(self, "guard") else 0,
             "goals_speed_held": self.guard.held if hasattr(self, "guard") else 0,
@@ -331,7 +345,8 @@ def _print_live(report: PlayReport | None) -> None:
     print(
         f"live walk ({live['law_step']} law): held {live['rate_held_hz']:.2f} Hz of "
         f"{live['rate_hz']:g} Hz; cycle p50 {cm.get('p50', 0):.2f} ms, worst "
-        f"{live['worst_cycle_ms']:.2f} ms of the {live['period_ms']:.2f} ms period "
+        f"{live['worst_cycle_ms']:.2f} ms of the {live['period_ms']:.2f} ms period, "
+        f"{live['cycles_skipped']} cycle(s) skipped "
         f"(controller p50 {comp.get('p50', 0):.2f} ms, max {comp.get('max', 0):.2f} ms): "
         f"the controller {'kept up with' if live['kept_up'] else 'did NOT keep up with'} "
         "the bus rate"
