@@ -338,7 +338,7 @@ def walk_command(args: argparse.Namespace) -> int:
 
 def _print_live(report: PlayReport | None) -> None:
     live = getattr(report, "live", None)
-    if not live or "rate_hz" not in live:
+    if not live or not live.get("cycle_ms"):  # no cycle ran (a dry run, a stop before)
         return
     cm, comp = live["cycle_ms"], live["controller_ms"]
     assert isinstance(cm, dict) and isinstance(comp, dict)
