@@ -266,5 +266,25 @@ def _run(args: argparse.Namespace) -> int:
     return rc  # a command that handles Ctrl-C itself (robot emulate) chose its exit code
 
 
+def entry() -> NoReturn:
+    """The ``stance`` console script and ``python -m stance.cli``: :func:`main`'s code as the
+    exit status. A command ended by a signal (its one line printed, its temporaries removed)
+    exits at once, after flushing the standard streams (``os._exit``), without the
+    interpreter's own exit: with it, about 1 run in 10 with Ctrl-C 0.1-0.4 s into the
+    command's imports ended killed by SIGINT (exit -2) after the line and exit code 130 had
+    been reached (measured in tests/test_signals.py; the cause inside the interpreter's exit
+    is not established: CPython re-raises SIGINT at exit when it believes a KeyboardInterrupt
+    went unhandled)."""
+    rc = main()
+    if rc in (128 + signal.SIGINT, *(128 + s for s in _SIGNALS)):
+        import os
+
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(rc)
+    sys.exit(rc)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()
