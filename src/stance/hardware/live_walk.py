@@ -287,7 +287,7 @@ def walk_scenario(args: argparse.Namespace):  # type: ignore[no-untyped-def]
 
 
 def walk_command(args: argparse.Namespace) -> int:
-    from stance.hardware.play_cli import _motion_options, _print_report, _print_stop
+    from stance.hardware.play_cli import _motion_options, reported
     from stance.hardware.telemetry import PlayLog, check_log_paths
     from stance.run.setup import make_setup
 
@@ -321,18 +321,7 @@ def walk_command(args: argparse.Namespace) -> int:
     here = np.zeros((1, len(smap.joint_names)))
     traj = JointTrajectory("the present pose", tuple(smap.joint_names), np.zeros(1), here,
                            np.array([0]))  # fmt: skip
-    try:
-        report = guarded(player, traj)
-    except BaseException as exc:
-        _print_stop(getattr(exc, "play_report", None))
-        _print_live(getattr(exc, "play_report", None))
-        if log is not None:
-            print(f"log: {log.path} (+ {log.summary_path.name})")
-        raise
-    finally:
-        bus.close()
-    _print_report(report, opt, log)
-    _print_live(report)
+    reported(lambda: guarded(player, traj), bus, opt, log, _print_live)
     return 0
 
 

@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -92,17 +94,35 @@ def _run(args, smap, safety, traj, opt) -> int:  # type: ignore[no-untyped-def]
         if log is not None:
             log.discard()
         raise
+    reported(lambda: play(bus, smap, safety, traj, opt, log), bus, opt, log)
+    return 0
+
+
+def reported(
+    run: Callable[[], PlayReport],
+    bus: Any,
+    opt: PlayOptions,
+    log: PlayLog | None,
+    more: Callable[[PlayReport | None], None] | None = None,
+) -> PlayReport:
+    """``run()``'s report, printed (``more(report)`` after play's lines); on any stop or
+    fault what the stop policy did and where the log is, then the exception; the bus closed
+    either way."""
     try:
-        report = play(bus, smap, safety, traj, opt, log)
+        report = run()
     except BaseException as exc:
         _print_stop(getattr(exc, "play_report", None))
+        if more is not None:
+            more(getattr(exc, "play_report", None))
         if log is not None:
             print(f"log: {log.path} (+ {log.summary_path.name})")
         raise
     finally:
         bus.close()
     _print_report(report, opt, log)
-    return 0
+    if more is not None:
+        more(report)
+    return report
 
 
 def _print_stop(report: PlayReport | None) -> None:

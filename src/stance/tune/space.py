@@ -94,11 +94,15 @@ def parse_dim(text: str) -> Dim:
 def parse_space(texts: list[str] | tuple[str, ...] | None) -> tuple[Dim, ...]:
     """The dimensions of ``--space`` (the walk's without any); a key given twice is refused."""
     dims = tuple(parse_dim(t) for t in (texts or WALK_SPACE))
-    names = [d.name for d in dims]
+    _once([d.name for d in dims], "--space {}: given twice; valid: each key once")
+    return dims
+
+
+def _once(names: list[str], refusal: str) -> None:
+    """Refuse the first name given twice (``refusal`` formatted with it)."""
     twice = sorted({n for n in names if names.count(n) > 1})
     if twice:
-        raise ScenarioError(f"--space {twice[0]}: given twice; valid: each key once")
-    return dims
+        raise ScenarioError(refusal.format(twice[0]))
 
 
 def parse_perturbation(text: str) -> Perturbation:
@@ -122,10 +126,7 @@ def parse_perturbation(text: str) -> Perturbation:
 
 def parse_perturbations(texts: list[str] | tuple[str, ...] | None) -> tuple[Perturbation, ...]:
     ps = tuple(parse_perturbation(t) for t in (texts or PERTURBATIONS))
-    names = [p.name for p in ps]
-    twice = sorted({n for n in names if names.count(n) > 1})
-    if twice:
-        raise ScenarioError(f"--perturb {twice[0]}: named twice; valid: each name once")
+    _once([p.name for p in ps], "--perturb {}: named twice; valid: each name once")
     return ps
 
 
