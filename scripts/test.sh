@@ -15,9 +15,10 @@ if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 \
   apt_pid=$!
 fi
 scripts/setup.sh --no-build
-# the compiled step builds on one core (minutes, once) while lint and types use the other
+# the compiled step builds on one core (minutes, once) while lint and types use the other;
+# niced, so that the tests run beside it (the emulator's servos answer within 50 ms) go first
 build_log=$(mktemp)
-scripts/build_fast.sh >"$build_log" 2>&1 &
+nice -n 15 scripts/build_fast.sh >"$build_log" 2>&1 &
 build_pid=$!
 .venv/bin/ruff check src tests bench examples
 .venv/bin/ruff format --check src tests bench examples
