@@ -236,3 +236,16 @@ def test_every_perturbation_is_walked_with_walk_all(tmp_path):
             else pd.isna(r.get("nominal.steps_planned"))
         )
         assert r["outside_limits"] >= 1 + skipped
+
+
+def test_a_refused_robot_before_the_first_walk_is_not_counted_again_as_skipped(tmp_path):
+    """The first robot refused (goals at 3 Hz), the second's walk broken (a twentieth of
+    the friction): only the third, never tried, is skipped; the refused one counts once."""
+    out = tmp_path / "t"
+    ps = ["crawl:control.goal_rate=3", "icy:robot.friction_scale=0.05", "nominal:"]
+    args = ["--steps", "2", *(x for p in ps for x in ("--perturb", p)), "--quiet"]
+    assert main(["tune", "--trials", "1", "--out", str(out), *args]) == 1
+    r = pd.read_parquet(out / "trials.parquet").iloc[0]
+    assert r["status"] == "ok" and not r["icy.within_limits"]
+    assert (r["refused"], r["skipped"]) == (1, 1)
+    assert r["outside_limits"] == 2  # icy's own, and the skipped nominal counted as failing

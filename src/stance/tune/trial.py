@@ -128,7 +128,7 @@ def evaluate(job: TuneJob, number: int, values: tuple[Any, ...]) -> dict[str, An
     refused: dict[str, str] = {}
     skipped: list[str] = []
     try:
-        for p in job.perturbations:
+        for i, p in enumerate(job.perturbations):
             designed, world, scales = apply(job.scenario, params | dict(p.values))
             robot = robot_of(designed.robot)
             try:
@@ -145,7 +145,7 @@ def evaluate(job: TuneJob, number: int, values: tuple[Any, ...]) -> dict[str, An
             if "play_refusal" not in row:
                 row["play_refusal"] = play_refusal(run, robot)
             if job.early_stop and len(walks) == 1 and _broken(walks[p.name]):
-                skipped = [q.name for q in job.perturbations if q is not p]
+                skipped = [q.name for q in job.perturbations[i + 1 :]]  # not yet tried
                 break
         if not walks:
             raise StanceError(
